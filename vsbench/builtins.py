@@ -1,0 +1,16 @@
+"""The plugin that ships with the vsbench core: its fusion designs, heads, methods, executors
+and suite folders. It is found through the ``vsbench`` entry-point group like any other."""
+
+from __future__ import annotations
+
+from vsbench.hookspecs import Register, hookimpl
+
+
+@hookimpl
+def register_fusions(register: Register) -> None:
+    pass
+
+
+@hookimpl
+def register_heads(register: Register) -> None:
+    pass

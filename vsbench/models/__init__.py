@@ -1,0 +1,1 @@
+"""Encoders (backbone × fusion design), heads and the models made of them."""

@@ -1,0 +1,1 @@
+"""Suites: specs, profiles, the runner, its cache and executors."""
