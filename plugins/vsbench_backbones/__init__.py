@@ -1,0 +1,1 @@
+"""Builtin plugin: ImageNet backbones (vgg16, resnet18 from timm; googlenet from torchvision)."""

@@ -1,0 +1,1 @@
+"""Datasets of image pairs: format, generation, cache, loading."""
