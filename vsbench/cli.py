@@ -69,7 +69,9 @@ def _parameters(cls: type) -> list[dict[str, str]]:
         if param.kind in (param.VAR_POSITIONAL, param.VAR_KEYWORD):
             continue
         default = "" if param.default is param.empty else repr(param.default)
-        annotation = "" if param.annotation is param.empty else str(param.annotation)
+        annotation = (
+            "" if param.annotation is param.empty else inspect.formatannotation(param.annotation)
+        )
         params.append({"name": name, "type": annotation, "default": default})
     return params
 

@@ -1,0 +1,99 @@
+import json
+import subprocess
+import sys
+import types
+
+import pytest
+
+from vsbench import __version__, hookimpl
+from vsbench.cli import main
+from vsbench.models.backbone import Backbone
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "vsbench.cli", *args], capture_output=True, text=True
+    )
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as done:
+        main(["--version"])
+    assert done.value.code == 0
+    assert capsys.readouterr().out.strip() == f"vsbench {__version__}"
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["plugins", "show", "gadget", "x"], "unknown kind 'gadget'"),
+        (["plugins", "show", "backbone", "no_such_net"], "unknown backbone 'no_such_net'"),
+        (["plugins", "list", "--kind", "scenes"], "did you mean scene?"),
+        (["plugins", "frobnicate"], "invalid choice: 'frobnicate'"),
+        (["no-such-command"], "invalid choice: 'no-such-command'"),
+        (["plugins", "show", "scene"], "the following arguments are required: name"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(args, expected):
+    done = run_cli(*args)
+    assert done.returncode == 2
+    assert done.stdout == ""
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1, done.stderr
+    assert lines[0].startswith("vsbench: error: ")
+    assert expected in lines[0]
+
+
+def test_missing_command_exits_2(capsys):
+    assert main([]) == 2
+    assert "required: COMMAND" in capsys.readouterr().err
+
+
+def test_plugins_list_json_has_every_kind_field(capsys):
+    assert main(["plugins", "list", "--json"]) == 0
+    listing = json.loads(capsys.readouterr().out)
+    assert set(listing) == {"entries", "plugins", "blocked"}
+    assert "core" in listing["plugins"]
+    for row in listing["entries"]:
+        assert set(row) == {"kind", "name", "plugin", "description"}
+
+
+def test_plugins_list_table_names_loaded_plugins(capsys):
+    assert main(["plugins", "list"]) == 0
+    out = capsys.readouterr().out
+    assert "kind" in out and "plugin" in out
+    assert "core (vsbench.builtins)" in out
+
+
+def test_plugins_show_prints_doc_and_parameters(add_plugin, capsys):
+    class Configurable(Backbone):
+        """A backbone with knobs.
+
+        It has a longer explanation too.
+        """
+
+        def __init__(self, width: int = 8, depth: int = 2) -> None:
+            self.width, self.depth = width, depth
+
+    @hookimpl
+    def register_backbones(register):
+        register("configurable", Configurable)
+
+    add_plugin(types.SimpleNamespace(register_backbones=register_backbones), "knobs")
+    assert main(["plugins", "show", "backbone", "configurable"]) == 0
+    out = capsys.readouterr().out
+    assert "backbone configurable  (plugin knobs)" in out
+    assert "It has a longer explanation too." in out
+    assert "width: int = 8" in out and "depth: int = 2" in out
+    assert main(["plugins", "show", "backbone", "configurable", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert [p["name"] for p in info["parameters"]] == ["width", "depth"]
+
+
+def test_doctor_reports_a_working_offscreen_renderer():
+    done = run_cli("doctor", "--json")
+    checks = {check["name"]: check for check in json.loads(done.stdout)}
+    assert checks["rendering"]["status"] == "ok", checks["rendering"]["detail"]
+    assert checks["torch"]["status"] == "ok"
+    assert checks["robosuite"]["status"] in {"ok", "warn"}
+    assert done.returncode == 0

@@ -1,0 +1,107 @@
+import pytest
+
+from vsbench.errors import PluginError, UnknownNameError, UsageError
+from vsbench.models.backbone import Backbone
+from vsbench.models.fusion import Fusion
+from vsbench.registry import EncoderView, Registry, check_kind
+
+
+class Alpha(Backbone):
+    """First line of the docstring.
+
+    More detail.
+    """
+
+
+class Mid(Fusion):
+    """A fusion."""
+
+
+def make(kind, base, *names):
+    registry = Registry(kind, base)
+    for name in names:
+        registry.register(name, type(name, (base,), {}), plugin="p")
+    return registry
+
+
+def test_get_returns_entry_with_description_and_plugin():
+    registry = Registry("backbone", Backbone)
+    registry.register("alpha", Alpha, plugin="first")
+    entry = registry.get("alpha")
+    assert (entry.kind, entry.name, entry.obj, entry.plugin) == (
+        "backbone",
+        "alpha",
+        Alpha,
+        "first",
+    )
+    assert entry.description == "First line of the docstring."
+
+
+def test_unknown_name_suggests_closest_and_the_listing_command():
+    registry = make("backbone", Backbone, "resnet18", "resnet50", "vgg16")
+    with pytest.raises(UnknownNameError) as error:
+        registry.get("resnt18")
+    message = str(error.value)
+    assert "\n" not in message
+    assert message.startswith("unknown backbone 'resnt18'; did you mean resnet18")
+    assert "vsbench plugins list --kind backbone" in message
+
+
+def test_unknown_name_without_close_names_still_says_where_to_look():
+    registry = make("scene", Backbone, "tabletop")
+    with pytest.raises(UnknownNameError, match=r"^unknown scene 'zzz' \(list them with"):
+        registry.get("zzz")
+
+
+def test_wildcards_filter_sorted_names():
+    registry = make("backbone", Backbone, "vgg16", "resnet18", "resnet50")
+    assert registry.names() == ["resnet18", "resnet50", "vgg16"]
+    assert registry.names("resnet*") == ["resnet18", "resnet50"]
+    assert registry.names("*16") == ["vgg16"]
+    assert registry.names("nothing*") == []
+
+
+def test_duplicate_is_rejected_naming_both_plugins():
+    registry = Registry("backbone", Backbone)
+    registry.register("alpha", Alpha, plugin="first")
+    with pytest.raises(PluginError, match=r"by plugin 'first' and by plugin 'second'"):
+        registry.register("alpha", Alpha, plugin="second")
+
+
+@pytest.mark.parametrize("obj", [Alpha(), Mid, "alpha", None])
+def test_type_is_checked(obj):
+    with pytest.raises(PluginError, match=r"expected a subclass of"):
+        Registry("backbone", Backbone).register("alpha", obj, plugin="p")
+
+
+def test_encoders_are_every_fusion_with_every_backbone():
+    view = EncoderView(
+        make("fusion", Fusion, "single", "ours"), make("backbone", Backbone, "vgg16", "res_net")
+    )
+    assert view.names() == ["ours_res_net", "ours_vgg16", "single_res_net", "single_vgg16"]
+    assert view.names("ours_*") == ["ours_res_net", "ours_vgg16"]
+    entry = view.get("ours_res_net")
+    assert (entry.fusion.name, entry.backbone.name) == ("ours", "res_net")
+    assert "ours_vgg16" in view and "ours_vgg" not in view
+
+
+def test_encoder_names_resolve_with_underscores_in_both_parts():
+    view = EncoderView(
+        make("fusion", Fusion, "late", "late_mid"), make("backbone", Backbone, "mid_net", "net")
+    )
+    assert view.get("late_mid_net").fusion.name in {"late", "late_mid"}
+    entry = view.get("late_mid_net")
+    assert f"{entry.fusion.name}_{entry.backbone.name}" == "late_mid_net"
+
+
+def test_unknown_encoder_suggests_closest():
+    view = EncoderView(make("fusion", Fusion, "ours"), make("backbone", Backbone, "resnet18"))
+    with pytest.raises(UnknownNameError, match=r"did you mean ours_resnet18\?"):
+        view.get("ours_resnet19")
+
+
+def test_check_kind_accepts_known_and_suggests_singular():
+    kinds = ["backbone", "encoder", "scene"]
+    assert check_kind("scene", kinds) == "scene"
+    with pytest.raises(UsageError, match=r"unknown kind 'scenes'; did you mean scene\?"):
+        check_kind("scenes", kinds)

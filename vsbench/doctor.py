@@ -1,0 +1,119 @@
+"""`vsbench doctor`: what works on this machine, checked for real rather than assumed."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from dataclasses import dataclass
+
+from vsbench import hardware
+
+# Renders one lit box; run in a child process because a broken GL driver can crash Python.
+RENDER_PROBE = """
+import mujoco
+xml = '<mujoco><worldbody><light pos="0 0 2"/><geom type="box" size=".1 .1 .1" rgba="1 0 0 1"/>'
+xml += '<camera name="c" pos="0 0 1"/></worldbody></mujoco>'
+model = mujoco.MjModel.from_xml_string(xml)
+data = mujoco.MjData(model)
+mujoco.mj_forward(model, data)
+renderer = mujoco.Renderer(model, 32, 32)
+renderer.update_scene(data, camera="c")
+image = renderer.render()
+renderer.close()
+print(image.shape, int(image[..., 0].max()))
+"""
+
+ROBOSUITE_PROBE = """
+import mujoco, robosuite
+print(robosuite.__version__, mujoco.__version__)
+"""
+
+
+@dataclass
+class Check:
+    name: str
+    status: str  # "ok", "warn" or "fail"
+    detail: str
+
+
+def _probe(code: str, timeout: float, env: dict[str, str] | None = None) -> tuple[bool, str]:
+    try:
+        done = subprocess.run(
+            [sys.executable, "-c", code],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            env=env,
+        )
+    except subprocess.TimeoutExpired:
+        return False, f"no answer within {timeout:.0f} s"
+    if done.returncode != 0:
+        lines = [line for line in done.stderr.strip().splitlines() if line.strip()]
+        return False, lines[-1] if lines else f"exit code {done.returncode}"
+    return True, done.stdout.strip().splitlines()[-1]
+
+
+def check_torch() -> list[Check]:
+    import torch
+
+    devices = ["cpu"]
+    if torch.cuda.is_available():
+        devices += [
+            f"cuda:{i} {torch.cuda.get_device_name(i)}" for i in range(torch.cuda.device_count())
+        ]
+    bf16 = (
+        "bf16 fast path (AMX/AVX-512 BF16)"
+        if hardware.cpu_has_fast_bf16()
+        else "no bf16 fast path: fp32"
+    )
+    return [
+        Check("torch", "ok", f"{torch.__version__}, {torch.get_num_threads()} threads, {bf16}"),
+        Check("devices", "ok", ", ".join(devices)),
+    ]
+
+
+def check_rendering() -> Check:
+    backend = os.environ.get("MUJOCO_GL", "")
+    env = dict(os.environ)
+    if not backend:
+        # Offscreen rendering needs a headless backend; egl is the one that works without X.
+        env["MUJOCO_GL"] = backend = "egl"
+    ok, detail = _probe(RENDER_PROBE, timeout=120, env=env)
+    if ok:
+        return Check("rendering", "ok", f"MUJOCO_GL={backend}: rendered one frame {detail}")
+    hint = " (try MUJOCO_GL=egl, or MUJOCO_GL=osmesa with Debian's libosmesa6)"
+    return Check("rendering", "fail", f"MUJOCO_GL={backend}: {detail}{hint}")
+
+
+def check_robosuite() -> Check:
+    ok, detail = _probe(ROBOSUITE_PROBE, timeout=120)
+    if not ok:
+        return Check("robosuite", "warn", f"does not import: {detail}")
+    robosuite_version, mujoco_version = detail.split()
+    if int(mujoco_version.split(".")[0]) >= 4:
+        return Check(
+            "robosuite",
+            "fail",
+            f"robosuite {robosuite_version} with mujoco {mujoco_version}: needs mujoco<4",
+        )
+    return Check("robosuite", "ok", f"robosuite {robosuite_version} with mujoco {mujoco_version}")
+
+
+def check_weights() -> list[Check]:
+    from vsbench import plugins
+
+    checks = []
+    for entry in plugins.registries()["backbone"].entries():
+        path = entry.obj.find_local_weights()
+        if path is None:
+            detail = f"not cached locally ({entry.obj.weights_source}); pretrained=True will fail"
+            checks.append(Check(f"weights {entry.name}", "warn", detail))
+        else:
+            checks.append(Check(f"weights {entry.name}", "ok", str(path)))
+    return checks
+
+
+def run_checks() -> list[Check]:
+    """Every check, in the order they are printed."""
+    return [*check_torch(), check_rendering(), check_robosuite(), *check_weights()]
