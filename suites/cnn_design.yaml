@@ -1,0 +1,50 @@
+# The paper's encoder comparison (Tab. cnn_design): trained on LSD, RL on the LSD test set.
+name: cnn_design
+description: >-
+  Encoder designs (single / siamese / ours fusion of VGG16, GoogLeNet, ResNet18) trained on
+  LSD image pairs of the tabletop scene and evaluated on a held-out LSD test set, beside the
+  constant predictor (the training set's mean label).
+version: 1
+primary_metric: rl
+paper_source: Raj et al. 2020, Tab. cnn_design (RL on the test set, parameter counts)
+
+datasets:
+  train: {scene: tabletop, preset: lsd, role: train, seed: 0}
+  val: {scene: tabletop, preset: lsd, role: val, seed: 1}
+  test: {scene: tabletop, preset: lsd, role: test, seed: 2}
+
+cells:
+  - {id: constant, task: constant}
+  - {id: ours_resnet18_eq2, encoder: ours_resnet18, loss: eq2}
+
+matrix:
+  encoder:
+    - single_vgg16
+    - siamese_vgg16
+    - ours_vgg16
+    - siamese_googlenet
+    - ours_googlenet
+    - single_resnet18
+    - siamese_resnet18
+    - ours_resnet18
+
+metrics:
+  rl: {label: RL, direction: down, format: .6f}
+  median_t: {label: median t error, direction: down, format: .2f, scale: 100, unit: cm}
+  median_r: {label: median θu error, direction: down, format: .3f, unit: rad}
+  params: {label: params, direction: down, format: .2f, scale: 1.0e-6, unit: M}
+  train_time: {label: train time, direction: down, format: .0f, unit: s}
+  inference_ms: {label: inference, direction: down, format: .2f, unit: ms/pair}
+
+columns: [rl, median_t, median_r, params, train_time, inference_ms]
+
+paper:
+  single_vgg16: {rl: 0.000634, params: 134.3e6}
+  siamese_vgg16: {rl: 0.000906, params: 134.5e6}
+  ours_vgg16: {rl: 0.000606, params: 136.4e6}
+  siamese_googlenet: {rl: 0.003394, params: 7.29e6}
+  ours_googlenet: {rl: 0.002242, params: 7.12e6}
+  single_resnet18: {rl: 0.001247, params: 10.4e6}
+  siamese_resnet18: {rl: 0.001435, params: 14.4e6}
+  ours_resnet18: {rl: 0.000665, params: 10.5e6}
+  ours_resnet18_eq2: {rl: 0.000782, params: 10.5e6}

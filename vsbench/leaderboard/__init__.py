@@ -1,0 +1,1 @@
+"""Results of suite cells, and the leaderboards rendered from them."""

@@ -1,0 +1,57 @@
+"""`vsbench leaderboard show|publish`."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from vsbench.errors import UsageError
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
+    from vsbench.leaderboard.publish import load_board, terminal_table
+
+    board = load_board(args.name, args.profile, args.results)
+    console = Console(width=max(Console().width, 140))
+    console.print(terminal_table(board))
+    return 0
+
+
+def cmd_publish(args: argparse.Namespace) -> int:
+    from vsbench.leaderboard.publish import load_board
+    from vsbench.leaderboard.render import FORMATS, publish
+    from vsbench.suites.cache import ensure_writable
+
+    formats = [f.strip() for f in args.formats.split(",") if f.strip()]
+    unknown = [f for f in formats if f not in FORMATS]
+    if unknown or not formats:
+        raise UsageError(
+            f"--formats: unknown format {unknown[0] if unknown else '(none)'!r} "
+            f"(allowed: {','.join(FORMATS)})"
+        )
+    board = load_board(args.name, args.profile, args.results)
+    out = ensure_writable(args.out, "leaderboard output")
+    for path in publish(board, out, formats):
+        print(path)
+    return 0
+
+
+def add_commands(commands: argparse._SubParsersAction) -> None:
+    from vsbench.leaderboard.render import FORMATS
+
+    group = commands.add_parser("leaderboard", help="show and publish leaderboards of suites")
+    actions = group.add_subparsers(dest="leaderboard_command", required=True)
+    for name, handler, helptext in [
+        ("show", cmd_show, "print a suite's leaderboard in the terminal"),
+        ("publish", cmd_publish, "write the leaderboard as md, csv, json, tex, html, png"),
+    ]:
+        action = actions.add_parser(name, help=helptext)
+        action.add_argument("name", help="suite name, e.g. cnn_design")
+        action.add_argument("--profile", default="quick", help="profile the suite ran with")
+        action.add_argument("--results", type=Path, help="results folder (default: the cache)")
+        action.set_defaults(handler=handler)
+        if name == "publish":
+            action.add_argument("--formats", default=",".join(FORMATS), help="comma list")
+            action.add_argument("--out", type=Path, default=Path("leaderboards"))

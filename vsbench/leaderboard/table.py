@@ -1,0 +1,117 @@
+"""A leaderboard as data: rows of cell results under the columns a suite spec names."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from vsbench.leaderboard.results import CellResult, MetricValue
+from vsbench.suites.spec import MetricSpec, SuiteSpec
+
+ARROWS = {"down": "↓", "up": "↑"}
+
+
+@dataclass
+class Row:
+    cell: str
+    status: str
+    values: dict[str, MetricValue | None]
+    paper: dict[str, float | None]
+    error: str | None = None
+    provenance: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class Leaderboard:
+    name: str
+    description: str
+    profile: str
+    primary_metric: str
+    columns: list[str]
+    metrics: dict[str, MetricSpec]
+    rows: list[Row]
+    paper_source: str = ""
+
+    def header(self, key: str) -> str:
+        """Column title with the metric's direction, e.g. ``RL ↓``."""
+        metric = self.metrics[key]
+        unit = f" ({metric.unit})" if metric.unit else ""
+        return f"{metric.label}{unit} {ARROWS[metric.direction]}"
+
+    def has_paper(self, key: str) -> bool:
+        return any(row.paper.get(key) is not None for row in self.rows)
+
+    def number(self, key: str, value: float | None) -> str:
+        """A value in the metric's format and scale; an em dash where there is none."""
+        if value is None or (isinstance(value, float) and math.isnan(value)):
+            return "—"
+        metric = self.metrics[key]
+        return format(value * metric.scale, metric.format)
+
+    def cell_text(self, row: Row, key: str, plus_minus: str = "±") -> str:
+        measured = row.values.get(key)
+        if row.status != "ok":
+            return "failed"
+        if measured is None or measured.value is None:
+            return "—"
+        text = self.number(key, measured.value)
+        if measured.spread is not None:
+            text += f" {plus_minus} {self.number(key, measured.spread)}"
+        return text
+
+    def best_row(self, key: str) -> str | None:
+        """The cell with the best value of ``key`` among finished rows."""
+        scored = [
+            (row.values[key].value, row.cell)
+            for row in self.rows
+            if row.status == "ok" and row.values.get(key) and row.values[key].value is not None
+        ]
+        if not scored:
+            return None
+        pick = min if self.metrics[key].direction == "down" else max
+        return pick(scored)[1]
+
+
+def build(spec: SuiteSpec, profile: str, results: list[CellResult]) -> Leaderboard:
+    """Rows in the spec's cell order; cells without a result file are left out."""
+    by_cell = {result.cell: result for result in results}
+    rows = []
+    for cell in spec.all_cells():
+        result = by_cell.get(cell.id)
+        if result is None:
+            continue
+        rows.append(
+            Row(
+                cell=cell.id,
+                status=result.status,
+                values={key: result.metrics.get(key) for key in spec.columns},
+                paper={key: spec.paper.get(cell.id, {}).get(key) for key in spec.columns},
+                error=result.error,
+                provenance=provenance_of(result),
+            )
+        )
+    return Leaderboard(
+        name=spec.name,
+        description=spec.description,
+        profile=profile,
+        primary_metric=spec.primary_metric,
+        columns=list(spec.columns),
+        metrics=dict(spec.metrics),
+        rows=rows,
+        paper_source=spec.paper_source,
+    )
+
+
+def provenance_of(result: CellResult) -> dict[str, Any]:
+    return {
+        "cache_key": result.cache_key,
+        "git_commit": result.git_commit,
+        "versions": result.versions,
+        "hardware": result.hardware,
+        "seed": result.seed,
+        "wall_time_s": result.wall_time_s,
+        "finished_at": result.finished_at,
+        "weights": result.provenance,
+        "config": result.config,
+    }

@@ -1,0 +1,89 @@
+"""`vsbench suite run|list|show`."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from rich.console import Console
+
+    from vsbench.leaderboard import table
+    from vsbench.leaderboard.publish import terminal_table
+    from vsbench.suites.runner import run_suite
+
+    outcome = run_suite(
+        args.suite,
+        profile_name=args.profile,
+        executor_name=args.executor,
+        jobs=args.jobs,
+        address=args.address,
+        results_root=args.results,
+    )
+    board = table.build(outcome.spec, outcome.profile.name, outcome.results)
+    console = Console(width=max(Console().width, 140))
+    console.print(terminal_table(board))
+    ran = len(outcome.results) - len(outcome.reused)
+    print(
+        f"{len(outcome.results)} cells ({ran} ran, {len(outcome.reused)} cached) in "
+        f"{outcome.wall_time_s:.1f} s; results in {outcome.results_folder}\n"
+        f"publish with: vsbench leaderboard publish {outcome.spec.name} "
+        f"--profile {outcome.profile.name}"
+    )
+    for failed in outcome.failed:
+        print(f"failed: {failed.cell}: {failed.error}", file=sys.stderr)
+    return 1 if outcome.failed else 0
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    from vsbench.suites.runner import suite_files
+    from vsbench.suites.spec import load_spec
+
+    for name, (path, plugin) in sorted(suite_files().items()):
+        spec = load_spec(path)
+        print(f"{name:16} {len(spec.all_cells()):3} cells  (plugin {plugin})  {spec.description}")
+    return 0
+
+
+def cmd_show(args: argparse.Namespace) -> int:
+    from vsbench.suites.profiles import get_profile
+    from vsbench.suites.runner import find_suite
+    from vsbench.suites.spec import load_spec
+
+    path = find_suite(args.suite)
+    spec = load_spec(path)
+    profile = get_profile(args.profile)
+    print(f"{spec.name} v{spec.version} ({path})\n{spec.description}\n")
+    print(f"profile {profile.name}: {profile.description}")
+    print(
+        f"  images {profile.image_size}², pairs {profile.pairs}, epochs {profile.epochs}"
+        f" + {profile.finetune_epochs} fine-tune, batch {profile.batch_size}\n"
+    )
+    for cell in spec.all_cells():
+        what = cell.encoder or ""
+        print(
+            f"  {cell.id:22} {cell.task:11} {what:18} loss={cell.loss} "
+            f"train={cell.train} test={cell.test}"
+        )
+    return 0
+
+
+def add_commands(commands: argparse._SubParsersAction) -> None:
+    group = commands.add_parser("suite", help="run, list and inspect benchmark suites")
+    actions = group.add_subparsers(dest="suite_command", required=True)
+    run = actions.add_parser("run", help="run a suite (finished cells are reused)")
+    run.add_argument("suite", help="a suite name (see: vsbench suite list) or a YAML file")
+    run.add_argument("--profile", default="quick", help="smoke, quick (default) or paper")
+    run.add_argument("--executor", default="local", help="local (default) or ray")
+    run.add_argument("--jobs", type=int, default=1, help="cells run at once by the executor")
+    run.add_argument("--address", help="Ray cluster address for --executor ray")
+    run.add_argument("--results", type=Path, help="results root (default: the vsbench cache)")
+    run.set_defaults(handler=cmd_run)
+    listing = actions.add_parser("list", help="every registered suite")
+    listing.set_defaults(handler=cmd_list)
+    show = actions.add_parser("show", help="a suite's cells under a profile")
+    show.add_argument("suite")
+    show.add_argument("--profile", default="quick")
+    show.set_defaults(handler=cmd_show)

@@ -1,0 +1,218 @@
+"""The suite runner: resolve every name, prepare the data, run the cells that are not done."""
+
+from __future__ import annotations
+
+import time
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import vsbench
+from vsbench import plugins
+from vsbench.errors import UsageError
+from vsbench.leaderboard.results import CellResult, read_result, write_json_atomic, write_result
+from vsbench.suites import cache, provenance
+from vsbench.suites.profiles import Profile, get_profile
+from vsbench.suites.spec import CellSpec, SuiteSpec, load_spec
+
+Report = Callable[[str, str], None]
+
+
+@dataclass(frozen=True)
+class PreparedCell:
+    """A cell with its names resolved and its data ready: all a worker needs to run it."""
+
+    suite: str
+    suite_version: int
+    profile: Profile
+    cell: CellSpec
+    key: str
+    folder: Path
+    datasets: dict[str, Path]
+    config: dict[str, Any]
+
+
+@dataclass
+class SuiteOutcome:
+    spec: SuiteSpec
+    profile: Profile
+    results_folder: Path
+    results: list[CellResult] = field(default_factory=list)
+    reused: list[str] = field(default_factory=list)
+    wall_time_s: float = 0.0
+
+    @property
+    def failed(self) -> list[CellResult]:
+        return [r for r in self.results if r.status != "ok"]
+
+
+def suite_files() -> dict[str, tuple[Path, str]]:
+    """Suite name -> (spec file, plugin) over every registered suite folder."""
+    found: dict[str, tuple[Path, str]] = {}
+    for suite_path in plugins.registries().suite_paths:
+        for path in sorted(suite_path.path.glob("*.yaml")):
+            found.setdefault(path.stem, (path, suite_path.plugin))
+    return found
+
+
+def find_suite(target: str) -> Path:
+    """A suite spec file from a registered suite name or a path to a YAML file."""
+    if target.endswith((".yaml", ".yml")) or "/" in target:
+        path = Path(target)
+        if not path.is_file():
+            raise UsageError(f"suite file not found: {path}")
+        return path
+    known = suite_files()
+    if target not in known:
+        from vsbench.registry import unknown_name_error
+
+        error = unknown_name_error("suite", target, sorted(known))
+        raise UsageError(
+            str(error).replace("vsbench plugins list --kind suite", "vsbench suite list")
+        )
+    return known[target][0]
+
+
+def check(spec: SuiteSpec, profile: Profile) -> list[str]:
+    """Every problem with the names a suite uses, all at once."""
+    from vsbench.suites import datasets, tasks
+
+    problems = []
+    for name, dataset in spec.datasets.items():
+        problems += [f"dataset {name}: {p}" for p in datasets.check(dataset)]
+    for cell in spec.all_cells():
+        problems += [f"cell {cell.id}: {p}" for p in tasks.check(cell)]
+    return problems
+
+
+def cell_config(spec: SuiteSpec, profile: Profile, cell: CellSpec) -> dict[str, Any]:
+    """What a cell's result depends on, apart from the data bytes."""
+    roles = {role: getattr(cell, role) for role in ("train", "val", "test")}
+    return {
+        "suite": spec.name,
+        "suite_version": spec.version,
+        "cell": cell.model_dump(),
+        "profile": profile.model_dump(),
+        "datasets": {
+            role: spec.datasets[name].model_dump() for role, name in roles.items() if name
+        },
+    }
+
+
+def execute_cell(prepared: PreparedCell, report: Report) -> CellResult:
+    """Run one cell; a failure becomes a failed result rather than an exception."""
+    from vsbench import hardware
+    from vsbench.suites import tasks
+
+    started = time.perf_counter()
+    base = {
+        "suite": prepared.suite,
+        "suite_version": prepared.suite_version,
+        "cell": prepared.cell.id,
+        "profile": prepared.profile.name,
+        "config": prepared.config,
+        "seed": prepared.cell.seed,
+        "cache_key": prepared.key,
+        "git_commit": provenance.git_commit(),
+    }
+    try:
+        prepared.folder.mkdir(parents=True, exist_ok=True)
+        metrics, weights = tasks.run(prepared, lambda stage: report(prepared.cell.id, stage))
+        status, error = "ok", None
+    except Exception as exc:  # a failing cell must not stop the others
+        metrics, weights = {}, {}
+        status, error = "failed", f"{type(exc).__name__}: {exc}"
+        (prepared.folder / "error.txt").write_text(traceback.format_exc())
+    return CellResult(
+        **base,
+        status=status,
+        error=error,
+        metrics=metrics,
+        versions=provenance.versions(),
+        hardware=hardware.summary(),
+        wall_time_s=round(time.perf_counter() - started, 3),
+        provenance=weights,
+        finished_at=provenance.now(),
+    )
+
+
+def results_folder(root: Path, suite: str, profile: str) -> Path:
+    return root / suite / profile
+
+
+def run_suite(
+    target: str,
+    profile_name: str = "quick",
+    executor_name: str = "local",
+    jobs: int = 1,
+    address: str | None = None,
+    results_root: Path | None = None,
+    display: Any = None,
+) -> SuiteOutcome:
+    """Run a suite; finished cells are reused from the cache and a killed run resumes."""
+    from vsbench.suites import datasets
+    from vsbench.suites.display import Display
+
+    started = time.perf_counter()
+    spec = load_spec(find_suite(target))
+    profile = get_profile(profile_name)
+    executor_entry = plugins.get("executor", executor_name)
+    problems = check(spec, profile)
+    if problems:
+        raise UsageError("; ".join(problems))
+    home = cache.ensure_writable(cache.home(), "vsbench home")
+    root = results_root if results_root is not None else home / "results"
+    folder = cache.ensure_writable(results_folder(root, spec.name, profile.name), "results")
+    write_json_atomic(folder / "suite.json", spec.model_dump(mode="json"))
+
+    display = display or Display(spec.name, profile.name, len(spec.all_cells()))
+    outcome = SuiteOutcome(spec, profile, folder)
+    with display:
+        ready = {}
+        for name, dataset in spec.datasets.items():
+            if any(name in (c.train, c.val, c.test) for c in spec.all_cells()):
+                display.stage("data", f"dataset {name}")
+                ready[name] = datasets.ensure(dataset, profile, name, home)
+        pending = []
+        for cell in spec.all_cells():
+            config = cell_config(spec, profile, cell)
+            roles = {r: getattr(cell, r) for r in ("train", "val", "test") if getattr(cell, r)}
+            data_hashes = {role: ready[name].data_hash for role, name in roles.items()}
+            key = cache.content_key(
+                {"config": config, "data": data_hashes, "vsbench": vsbench.__version__}
+            )
+            cell_folder = home / "cells" / key
+            finished = cell_folder / "result.json"
+            if finished.exists():
+                result = read_result(finished)
+                write_result(folder / f"{cell.id}.json", result)
+                outcome.results.append(result)
+                outcome.reused.append(cell.id)
+                display.finished(cell.id, result.status, reused=True)
+                continue
+            datasets_by_role = {role: ready[name].path for role, name in roles.items()}
+            pending.append(
+                PreparedCell(
+                    spec.name,
+                    spec.version,
+                    profile,
+                    cell,
+                    key,
+                    cell_folder,
+                    datasets_by_role,
+                    config,
+                )
+            )
+        executor = executor_entry.obj(jobs=jobs, address=address)
+        for prepared, result in executor.run(pending, execute_cell, display.stage):
+            if result.status == "ok":
+                write_result(prepared.folder / "result.json", result)
+            write_result(folder / f"{prepared.cell.id}.json", result)
+            outcome.results.append(result)
+            display.finished(prepared.cell.id, result.status)
+    order = {cell.id: i for i, cell in enumerate(spec.all_cells())}
+    outcome.results.sort(key=lambda r: order[r.cell])
+    outcome.wall_time_s = time.perf_counter() - started
+    return outcome
