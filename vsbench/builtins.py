@@ -8,9 +8,16 @@ from vsbench.hookspecs import Register, hookimpl
 
 @hookimpl
 def register_fusions(register: Register) -> None:
-    pass
+    from vsbench.models.fusions import OursFusion, SiameseFusion, SingleFusion
+
+    register("single", SingleFusion)
+    register("siamese", SiameseFusion)
+    register("ours", OursFusion)
 
 
 @hookimpl
 def register_heads(register: Register) -> None:
-    pass
+    from vsbench.models.heads import ClassifierHead, PoseHead
+
+    register("pose", PoseHead)
+    register("classifier", ClassifierHead)

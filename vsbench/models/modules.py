@@ -1,0 +1,106 @@
+"""The torch modules that encoders and models are made of (imported only when one is built)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import torch
+from torch import nn
+
+
+class PairEncoder(nn.Module):
+    """Maps (current, reference) normalized images to a feature vector of ``out_features``.
+
+    ``fusion`` says where the two images meet: ``early`` (stacked as 6 channels before the
+    stem), ``late`` (each through stem and trunk, vectors concatenated) or ``mid`` (each
+    through the stem, feature maps concatenated before the trunk). A frozen stem takes no
+    gradient and keeps its BatchNorm statistics (it stays in eval mode).
+    """
+
+    def __init__(self, stem: nn.Module, trunk: nn.Module, fusion: str, out_features: int) -> None:
+        super().__init__()
+        if fusion not in ("early", "late", "mid"):
+            raise ValueError(f"fusion must be early, late or mid, not {fusion!r}")
+        self.stem = stem
+        self.trunk = trunk
+        self.fusion = fusion
+        self.out_features = out_features
+        self.stem_frozen = False
+
+    def freeze_stem(self) -> None:
+        self.stem_frozen = True
+        for parameter in self.stem.parameters():
+            parameter.requires_grad_(False)
+        self.stem.eval()
+
+    def train(self, mode: bool = True) -> PairEncoder:
+        super().train(mode)
+        if self.stem_frozen:
+            self.stem.eval()
+        return self
+
+    def forward(self, current: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
+        if self.fusion == "early":
+            return self.trunk(self.stem(torch.cat([current, reference], dim=1)))
+        # Both images go through the shared stem as one batch: one call instead of two.
+        stems = self.stem(torch.cat([current, reference], dim=0))
+        if self.fusion == "mid":
+            first, second = stems.chunk(2, dim=0)
+            return self.trunk(torch.cat([first, second], dim=1))
+        first, second = self.trunk(stems).chunk(2, dim=0)
+        return torch.cat([first, second], dim=1)
+
+
+class PairModel(nn.Module):
+    """An encoder plus named heads, with the input normalization stored as buffers.
+
+    ``forward(current, reference)`` takes float images ``(B, 3, H, W)`` in [0, 1] and returns
+    ``{head name: output}``.
+    """
+
+    def __init__(
+        self,
+        encoder: PairEncoder,
+        heads: dict[str, nn.Module],
+        mean: Sequence[float],
+        std: Sequence[float],
+        encoder_name: str = "",
+        head_specs: dict[str, dict[str, Any]] | None = None,
+    ) -> None:
+        super().__init__()
+        self.encoder = encoder
+        self.heads = nn.ModuleDict(heads)
+        self.register_buffer("input_mean", torch.tensor(mean, dtype=torch.float32).view(1, 3, 1, 1))
+        self.register_buffer("input_std", torch.tensor(std, dtype=torch.float32).view(1, 3, 1, 1))
+        self.encoder_name = encoder_name
+        self.head_specs = head_specs or {}
+        self.provenance: dict[str, Any] = {}
+
+    def set_normalization(self, mean: Sequence[float], std: Sequence[float]) -> None:
+        self.input_mean.copy_(torch.tensor(mean, dtype=torch.float32).view(1, 3, 1, 1))
+        self.input_std.copy_(torch.tensor(std, dtype=torch.float32).view(1, 3, 1, 1))
+
+    def normalize(self, images: torch.Tensor) -> torch.Tensor:
+        return (images - self.input_mean) / self.input_std
+
+    def features(self, current: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
+        return self.encoder(self.normalize(current), self.normalize(reference))
+
+    def forward(self, current: torch.Tensor, reference: torch.Tensor) -> dict[str, torch.Tensor]:
+        features = self.features(current, reference)
+        return {name: head(features) for name, head in self.heads.items()}
+
+
+def images_to_input(images: torch.Tensor) -> torch.Tensor:
+    """uint8 ``(B, H, W, 3)`` images to float ``(B, 3, H, W)`` in [0, 1], channels-last."""
+    if images.dtype != torch.uint8 or images.ndim != 4 or images.shape[-1] != 3:
+        raise ValueError(
+            f"expected uint8 images of shape (B, H, W, 3), got {images.dtype} {tuple(images.shape)}"
+        )
+    # permute keeps the (B, H, W, C) storage, which is exactly the channels-last layout.
+    return images.permute(0, 3, 1, 2).float().div_(255.0)
+
+
+def count_parameters(module: nn.Module, trainable_only: bool = False) -> int:
+    return sum(p.numel() for p in module.parameters() if p.requires_grad or not trainable_only)

@@ -1,0 +1,154 @@
+"""The Lightning module that trains a pose regressor, and the callbacks of its schedule."""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+from typing import Any
+
+import pytorch_lightning as pl
+import torch
+
+from vsbench.losses import BETA, make_loss
+from vsbench.metrics import pose_metrics
+from vsbench.models.modules import images_to_input
+
+
+class PoseRegression(pl.LightningModule):
+    """Trains ``model``'s pose head ``head`` on (current, reference, label, domain) batches.
+
+    Logs ``train_loss`` per epoch and, after each validation pass, ``val_rl``,
+    ``val_median_t_m`` and ``val_median_r_rad`` over the whole validation set (gathered
+    across processes under DDP).
+    """
+
+    def __init__(
+        self,
+        model: torch.nn.Module,
+        *,
+        loss: str = "mse",
+        beta: float = BETA,
+        lr: float = 1e-4,
+        weight_decay: float = 4e-5,
+        head: str = "pose",
+    ) -> None:
+        super().__init__()
+        self.model = model
+        self.loss_name = loss
+        self.loss_fn = make_loss(loss) if loss == "auto" else make_loss(loss, beta=beta)
+        self.beta = beta
+        self.lr = lr
+        self.weight_decay = weight_decay
+        self.head = head
+        self._val_predictions: list[torch.Tensor] = []
+        self._val_labels: list[torch.Tensor] = []
+
+    def forward(self, current: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
+        return self.model(images_to_input(current), images_to_input(reference))[self.head]
+
+    def training_step(self, batch: tuple[torch.Tensor, ...], batch_idx: int) -> torch.Tensor:
+        current, reference, label = batch[0], batch[1], batch[2]
+        prediction = self(current, reference).float()
+        loss = self.loss_fn(prediction, label)
+        self.log(
+            "train_loss",
+            loss,
+            on_step=False,
+            on_epoch=True,
+            prog_bar=True,
+            batch_size=label.shape[0],
+            sync_dist=True,
+        )
+        return loss
+
+    def validation_step(self, batch: tuple[torch.Tensor, ...], batch_idx: int) -> None:
+        current, reference, label = batch[0], batch[1], batch[2]
+        self._val_predictions.append(self(current, reference).float().detach())
+        self._val_labels.append(label.detach())
+
+    def on_validation_epoch_end(self) -> None:
+        if not self._val_predictions:
+            return
+        prediction = torch.cat(self._val_predictions)
+        label = torch.cat(self._val_labels)
+        self._val_predictions.clear()
+        self._val_labels.clear()
+        if self.trainer.world_size > 1:
+            prediction = self.all_gather(prediction).reshape(-1, 6)
+            label = self.all_gather(label).reshape(-1, 6)
+        metrics = pose_metrics(prediction, label, self.beta)
+        for name in ("rl", "median_t_m", "median_r_rad"):
+            # Every process holds the same gathered values, so no further reduction is needed.
+            self.log(f"val_{name}", metrics[name], prog_bar=name == "rl", rank_zero_only=False)
+
+    def configure_optimizers(self) -> torch.optim.Optimizer:
+        parameters = [p for p in self.parameters() if p.requires_grad]
+        return torch.optim.Adam(parameters, lr=self.lr, weight_decay=self.weight_decay)
+
+
+class BestAndFinetune(pl.Callback):
+    """Keeps the weights with the lowest validation RL (in memory, and on disk on rank 0), and
+    at epoch ``finetune_from`` restarts Adam at ``finetune_lr`` from those weights."""
+
+    def __init__(self, save: Any, finetune_from: int, finetune_lr: float) -> None:
+        self.save = save  # save(model, epoch, metrics): writes the checkpoint
+        self.finetune_from = finetune_from
+        self.finetune_lr = finetune_lr
+        self.best_rl = float("inf")
+        self.best_epoch = -1
+        self.best_metrics: dict[str, float] = {}
+        self.best_state: dict[str, torch.Tensor] | None = None
+        self.history: list[dict[str, float]] = []
+
+    def on_validation_end(self, trainer: pl.Trainer, module: pl.LightningModule) -> None:
+        if trainer.sanity_checking or "val_rl" not in trainer.callback_metrics:
+            return
+        metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
+        epoch = trainer.current_epoch
+        self.history.append({"epoch": epoch, **metrics})
+        if metrics["val_rl"] < self.best_rl:
+            self.best_rl = metrics["val_rl"]
+            self.best_epoch = epoch
+            self.best_metrics = metrics
+            self.best_state = {k: v.detach().clone() for k, v in module.state_dict().items()}
+            if trainer.is_global_zero:
+                self.save(module.model, epoch, metrics)
+
+    def on_train_epoch_start(self, trainer: pl.Trainer, module: pl.LightningModule) -> None:
+        if trainer.current_epoch != self.finetune_from or self.finetune_from <= 0:
+            return
+        if self.best_state is not None:
+            module.load_state_dict(self.best_state)
+        for optimizer in trainer.optimizers:
+            optimizer.state = defaultdict(dict)
+            for group in optimizer.param_groups:
+                group["lr"] = self.finetune_lr
+
+
+class Throughput(pl.Callback):
+    """Training samples per second: wall time between the ends of consecutive training
+    batches (data loading included), after ``warmup`` batches; validation is not counted."""
+
+    def __init__(self, warmup: int = 2) -> None:
+        self.warmup = warmup
+        self.seen_batches = 0
+        self.samples = 0
+        self.seconds = 0.0
+        self._last: float | None = None
+
+    def on_train_epoch_start(self, trainer: pl.Trainer, module: Any) -> None:
+        self._last = None
+
+    def on_train_batch_end(
+        self, trainer: pl.Trainer, module: Any, outputs: Any, batch: Any, idx: int
+    ) -> None:
+        now = time.perf_counter()
+        self.seen_batches += 1
+        if self._last is not None and self.seen_batches > self.warmup:
+            self.seconds += now - self._last
+            self.samples += int(batch[2].shape[0])
+        self._last = now
+
+    @property
+    def samples_per_s(self) -> float:
+        return self.samples / self.seconds if self.seconds > 0 else float("nan")

@@ -1,0 +1,343 @@
+"""``train``: fit a pose regressor with Lightning; ``evaluate``: score a trained run on a dataset.
+
+A run folder (``out``) holds, once ``train`` returns:
+- ``best.safetensors`` + ``best.json``: the weights with the lowest validation RL and what
+  rebuilding them needs (encoder, heads, input normalization, the training mean label, the
+  provenance);
+- ``train.json``: settings, per-epoch validation history, best epoch and metrics, throughput,
+  precision and provenance;
+- ``logs/metrics.csv`` (and ``logs/tensorboard/`` where TensorBoard is installed).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import json
+import os
+import subprocess
+import tempfile
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from vsbench.errors import UsageError
+from vsbench.training.profiles import TrainingProfile, get_profile
+
+PRECISIONS = ("auto", "32-true", "bf16-mixed", "16-mixed")
+
+
+def resolve_precision(precision: str, accelerator: str = "auto") -> str:
+    """``auto``: bf16 autocast on a CPU with native bf16 (AMX / AVX-512 BF16), else fp32."""
+    from vsbench.hardware import cpu_has_fast_bf16
+
+    if precision not in PRECISIONS:
+        raise UsageError(f"unknown precision '{precision}' (allowed: {', '.join(PRECISIONS)})")
+    if precision != "auto":
+        return precision
+    on_cpu = accelerator == "cpu" or (accelerator == "auto" and not torch.cuda.is_available())
+    return "bf16-mixed" if on_cpu and cpu_has_fast_bf16() else "32-true"
+
+
+def _git_commit() -> str:
+    try:
+        done = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            cwd=Path(__file__).parent,
+            capture_output=True,
+            text=True,
+            timeout=5,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return done.stdout.strip() if done.returncode == 0 else ""
+
+
+def versions() -> dict[str, str]:
+    import pytorch_lightning
+    import timm
+    import torchvision
+
+    import vsbench
+
+    return {
+        "vsbench": vsbench.__version__,
+        "torch": torch.__version__,
+        "torchvision": torchvision.__version__,
+        "timm": timm.__version__,
+        "pytorch_lightning": pytorch_lightning.__version__,
+    }
+
+
+def _dataset(data: Any) -> tuple[Any, str]:
+    from vsbench.training.data import load_pairs
+
+    if isinstance(data, (str, Path)):
+        return load_pairs(data), str(data)
+    return data, type(data).__name__
+
+
+def _write_json(path: Path, content: dict[str, Any]) -> None:
+    handle, temp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    with os.fdopen(handle, "w") as stream:
+        json.dump(content, stream, indent=2, default=str)
+        stream.write("\n")
+    os.replace(temp, path)
+
+
+def _loggers(out: Path) -> list[Any]:
+    from pytorch_lightning.loggers import CSVLogger, TensorBoardLogger
+
+    loggers: list[Any] = [CSVLogger(str(out), name="logs", version="")]
+    if importlib.util.find_spec("tensorboard") is not None:
+        loggers.append(TensorBoardLogger(str(out / "logs"), name="tensorboard", version=""))
+    return loggers
+
+
+def train(
+    encoder: str,
+    data: str | Path | Any,
+    out: str | Path,
+    *,
+    profile: str | TrainingProfile = "quick",
+    val_data: str | Path | Any | None = None,
+    seed: int = 0,
+    pretrained: bool | str | Path | None = None,
+    allow_random_init: bool | None = None,
+    precision: str = "auto",
+    accelerator: str = "auto",
+    devices: int | str = "auto",
+    strategy: str = "auto",
+    num_nodes: int = 1,
+    progress: bool = True,
+    **overrides: Any,
+) -> dict[str, Any]:
+    """Train encoder ``encoder`` with a pose head on ``data``; write the run folder ``out``.
+
+    ``data`` / ``val_data``: dataset folders or dataset objects; without ``val_data`` the
+    profile's ``val_fraction`` of ``data`` (a seeded split) validates. ``overrides`` replace
+    profile fields (``epochs``, ``finetune_epochs``, ``batch_size``, ``lr``, ``loss``, ...).
+    ``pretrained`` / ``allow_random_init`` default to the profile's. ``accelerator``,
+    ``devices``, ``strategy`` and ``num_nodes`` go to Lightning as they are. Returns the
+    content of ``train.json``.
+    """
+    import pytorch_lightning as pl
+
+    from vsbench import hardware
+    from vsbench.metrics import constant_predictor_metrics
+    from vsbench.models.checkpoint import save_checkpoint
+    from vsbench.models.factory import create_model
+    from vsbench.training.data import (
+        PairSubset,
+        channel_stats,
+        image_size,
+        make_loader,
+        split_train_val,
+    )
+    from vsbench.training.module import BestAndFinetune, PoseRegression, Throughput
+
+    started = time.time()
+    settings = get_profile(profile) if isinstance(profile, str) else profile
+    unknown = sorted(set(overrides) - set(settings.to_dict()))
+    if unknown:
+        raise UsageError(f"unknown training setting '{unknown[0]}'")
+    settings = settings.with_overrides(**overrides)
+    if settings.epochs < 1 or settings.finetune_epochs < 0 or settings.batch_size < 1:
+        raise UsageError(
+            f"epochs must be >= 1, finetune_epochs >= 0 and batch_size >= 1 (got "
+            f"{settings.epochs}, {settings.finetune_epochs}, {settings.batch_size})"
+        )
+    pretrained = settings.pretrained if pretrained is None else pretrained
+    allow_random_init = (
+        settings.allow_random_init if allow_random_init is None else allow_random_init
+    )
+    precision = resolve_precision(precision, accelerator)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    pl.seed_everything(seed, workers=True, verbose=False)
+    dataset, data_name = _dataset(data)
+    if val_data is None:
+        train_set, val_set = split_train_val(dataset, settings.val_fraction, seed)
+        val_name = f"{data_name} (seeded {settings.val_fraction:g} split)"
+    else:
+        train_set = PairSubset(dataset, np.arange(len(dataset)))
+        val_set, val_name = _dataset(val_data)
+    mean, std = channel_stats(train_set, settings.norm_samples, seed)
+    label_mean = np.asarray(train_set.labels, dtype=np.float64).mean(0).tolist()
+
+    model = create_model(
+        encoder, ["pose"], pretrained=pretrained, allow_random_init=allow_random_init
+    )
+    model.set_normalization(mean, std)
+    model = model.to(memory_format=torch.channels_last)
+    module = PoseRegression(
+        model, loss=settings.loss, lr=settings.lr, weight_decay=settings.weight_decay
+    )
+
+    provenance: dict[str, Any] = {
+        "model": model.provenance,
+        "precision": precision,
+        "seed": seed,
+        "profile": settings.to_dict(),
+        "data": data_name,
+        "val_data": val_name,
+        "image_size": image_size(train_set),
+        "train_pairs": len(train_set),
+        "val_pairs": len(val_set),
+        "lightning": {
+            "accelerator": accelerator,
+            "devices": devices,
+            "strategy": strategy,
+            "num_nodes": num_nodes,
+        },
+        "versions": versions(),
+        "git_commit": _git_commit(),
+        "hardware": hardware.summary(),
+    }
+
+    def save(trained: torch.nn.Module, epoch: int, metrics: dict[str, float]) -> None:
+        save_checkpoint(
+            trained,
+            out / "best",
+            {
+                "epoch": epoch,
+                "val": {k: v for k, v in metrics.items() if k.startswith("val_")},
+                "label_mean": label_mean,
+                "image_size": provenance["image_size"],
+                "stem_frozen": model.encoder.stem_frozen,
+                "provenance": provenance,
+            },
+        )
+
+    best = BestAndFinetune(
+        save, settings.epochs if settings.finetune_epochs else 0, settings.finetune_lr
+    )
+    throughput = Throughput()
+    trainer = pl.Trainer(
+        max_epochs=settings.epochs + settings.finetune_epochs,
+        accelerator=accelerator,
+        devices=devices,
+        strategy=strategy,
+        num_nodes=num_nodes,
+        precision=precision,
+        logger=_loggers(out),
+        callbacks=[best, throughput],
+        deterministic="warn",
+        num_sanity_val_steps=0,
+        enable_checkpointing=False,
+        enable_progress_bar=progress,
+        enable_model_summary=progress,
+        log_every_n_steps=1,
+        default_root_dir=str(out),
+    )
+    train_loader = make_loader(
+        train_set, settings.batch_size, shuffle=True, seed=seed, num_workers=settings.num_workers
+    )
+    val_loader = make_loader(
+        val_set, settings.batch_size, shuffle=False, seed=seed, num_workers=settings.num_workers
+    )
+    with warnings.catch_warnings():
+        # Lightning's hint to raise num_workers: on a few shared cores, workers only add cost.
+        warnings.filterwarnings("ignore", message=".*does not have many workers.*")
+        trainer.fit(module, train_loader, val_loader)
+
+    constant = constant_predictor_metrics(label_mean, val_set.labels)
+    summary = {
+        "encoder": encoder,
+        "checkpoint": "best.safetensors",
+        "best_epoch": best.best_epoch,
+        "best": best.best_metrics,
+        "constant_predictor_val": constant,
+        "history": best.history,
+        "train_samples_per_s": throughput.samples_per_s,
+        "wall_s": time.time() - started,
+        "input_mean": mean,
+        "input_std": std,
+        "label_mean": label_mean,
+        "provenance": provenance,
+    }
+    if trainer.is_global_zero:
+        _write_json(out / "train.json", summary)
+    return summary
+
+
+def _autocast(precision: str, device: torch.device) -> Any:
+    if precision == "bf16-mixed":
+        return torch.autocast(device.type, dtype=torch.bfloat16)
+    if precision == "16-mixed":
+        return torch.autocast(device.type, dtype=torch.float16)
+    return contextlib.nullcontext()
+
+
+def evaluate(
+    run: str | Path,
+    data: str | Path | Any,
+    *,
+    batch_size: int = 64,
+    precision: str = "auto",
+    device: str = "cpu",
+    timing_pairs: int = 20,
+) -> dict[str, Any]:
+    """RL, median errors and inference time of the checkpoint in ``run`` on ``data``.
+
+    ``run``: a run folder written by ``train`` (its best checkpoint) or a checkpoint path.
+    Also gives the constant predictor's metrics (the training mean label) as the baseline.
+    """
+    from vsbench.metrics import constant_predictor_metrics, pose_metrics
+    from vsbench.models.checkpoint import checkpoint_paths, load_checkpoint
+    from vsbench.models.modules import images_to_input
+    from vsbench.training.data import make_loader
+
+    model, meta = load_checkpoint(run)
+    dataset, data_name = _dataset(data)
+    target = torch.device(device)
+    precision = resolve_precision(precision, "cpu" if target.type == "cpu" else "gpu")
+    model = model.to(target, memory_format=torch.channels_last).eval()
+
+    def predict(current: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
+        current = images_to_input(current.to(target))
+        reference = images_to_input(reference.to(target))
+        with _autocast(precision, target):
+            return model(current, reference)["pose"].float()
+
+    predictions, labels = [], []
+    seconds = 0.0
+    with torch.inference_mode():
+        for current, reference, label, _ in make_loader(dataset, batch_size, shuffle=False, seed=0):
+            start = time.perf_counter()
+            predictions.append(predict(current, reference).cpu())
+            if target.type == "cuda":
+                torch.cuda.synchronize()
+            seconds += time.perf_counter() - start
+            labels.append(label)
+        single = []
+        for i in range(min(timing_pairs, len(dataset)) + 1):
+            current, reference = (torch.from_numpy(np.asarray(x))[None] for x in dataset[i][:2])
+            start = time.perf_counter()
+            predict(current, reference)
+            if target.type == "cuda":
+                torch.cuda.synchronize()
+            if i:  # the first call pays one-off setup costs
+                single.append(time.perf_counter() - start)
+    prediction, label = torch.cat(predictions), torch.cat(labels)
+    metrics = pose_metrics(prediction, label)
+    constant = constant_predictor_metrics(meta["label_mean"], label) if "label_mean" in meta else {}
+    return {
+        "encoder": meta["encoder"],
+        "checkpoint": str(checkpoint_paths(run)[0]),
+        "data": data_name,
+        **metrics,
+        "constant_rl": constant.get("rl"),
+        "constant_median_t_m": constant.get("median_t_m"),
+        "constant_median_r_rad": constant.get("median_r_rad"),
+        "ms_per_pair": 1000 * seconds / max(len(label), 1),
+        "ms_per_pair_batch1": 1000 * float(np.median(single)) if single else None,
+        "batch_size": batch_size,
+        "precision": precision,
+        "device": str(target),
+    }
