@@ -1,0 +1,138 @@
+"""Pretrained weights: from a file, from the local caches, or a clear failure; never the net."""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import pytest
+import torch
+from safetensors.torch import save_file
+
+from vsbench.models import create_encoder, create_model
+from vsbench.models.backbone import WeightsNotFoundError
+from vsbench.models.factory import _warned_random_init
+
+
+@pytest.fixture
+def empty_caches(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    monkeypatch.setenv("TORCH_HOME", str(tmp_path / "torch"))
+    monkeypatch.setenv("HF_HUB_CACHE", str(tmp_path / "hf"))
+    _warned_random_init.clear()
+    return tmp_path
+
+
+def random_resnet18_file(folder: Path) -> tuple[Path, dict[str, torch.Tensor]]:
+    import timm
+
+    torch.manual_seed(1)
+    state = timm.create_model("resnet18").state_dict()
+    path = folder / "resnet18-random.safetensors"
+    save_file({k: v.contiguous() for k, v in state.items()}, str(path))
+    return path, state
+
+
+def test_weights_from_a_file_fill_and_freeze_the_stem(tmp_path: Path) -> None:
+    path, state = random_resnet18_file(tmp_path)
+    encoder = create_encoder("ours_resnet18", pretrained=path)
+    assert torch.equal(encoder.stem.conv1.weight, state["conv1.weight"])
+    assert torch.equal(encoder.stem.layer1[1].conv2.weight, state["layer1.1.conv2.weight"])
+    assert all(not p.requires_grad for p in encoder.stem.parameters())
+    assert all(p.requires_grad for p in encoder.trunk.parameters())
+    assert encoder.provenance["weights"] == f"file:{path}"
+    assert encoder.provenance["stem_frozen"] is True
+    encoder.train()
+    assert not encoder.stem.training and encoder.trunk.training
+
+
+def test_single_fusion_copies_and_halves_the_first_conv(tmp_path: Path) -> None:
+    path, state = random_resnet18_file(tmp_path)
+    single = create_encoder("single_resnet18", pretrained=path).eval()
+    weight = single.stem.conv1.weight
+    assert weight.shape == (64, 6, 7, 7)
+    assert torch.allclose(weight[:, :3], state["conv1.weight"] / 2)
+    assert torch.allclose(weight[:, 3:], state["conv1.weight"] / 2)
+    ours = create_encoder("ours_resnet18", pretrained=path).eval()
+    image = torch.rand(1, 3, 32, 32)
+    with torch.no_grad():
+        stacked = single.stem(torch.cat([image, image], dim=1))
+        alone = ours.stem(image)
+    assert torch.allclose(stacked, alone, atol=1e-5)
+
+
+def test_googlenet_weights_from_a_torch_file(tmp_path: Path) -> None:
+    from torchvision.models import googlenet
+
+    torch.manual_seed(2)
+    state = googlenet(weights=None, aux_logits=False, init_weights=True).state_dict()
+    path = tmp_path / "googlenet-random.pth"
+    torch.save(state, path)
+    encoder = create_encoder("ours_googlenet", pretrained=path)
+    assert torch.equal(encoder.stem.conv1.conv.weight, state["conv1.conv.weight"])
+    wide = encoder.trunk.inception3a.branch1.conv.weight
+    assert wide.shape[1] == 384
+    assert torch.allclose(wide[:, :192], state["inception3a.branch1.conv.weight"] / 2)
+    assert torch.equal(
+        encoder.trunk.inception5b.branch1.conv.weight, state["inception5b.branch1.conv.weight"]
+    )
+
+
+def test_wrong_architecture_file_is_refused(tmp_path: Path) -> None:
+    from vsbench.errors import UsageError
+
+    path = tmp_path / "other.safetensors"
+    save_file({"something.weight": torch.zeros(2, 2)}, str(path))
+    with pytest.raises(UsageError, match="lacks .* tensors this backbone needs"):
+        create_encoder("ours_resnet18", pretrained=path)
+
+
+def test_missing_weights_file_is_a_usage_error(tmp_path: Path) -> None:
+    from vsbench.errors import UsageError
+
+    with pytest.raises(UsageError, match="does not exist"):
+        create_encoder("ours_resnet18", pretrained=tmp_path / "nope.safetensors")
+
+
+def test_no_cached_weights_fails_clearly(empty_caches: Path) -> None:
+    with pytest.raises(WeightsNotFoundError, match="no local ImageNet weights") as info:
+        create_encoder("ours_resnet18", pretrained=True)
+    assert "\n" not in str(info.value)
+
+
+def test_random_init_fallback_warns_once_and_is_recorded(empty_caches: Path) -> None:
+    with pytest.warns(UserWarning, match="random init"):
+        model = create_model("ours_resnet18", pretrained=True, allow_random_init=True)
+    assert model.provenance["weights"].startswith("random (no local weights")
+    assert model.provenance["stem_frozen"] is False
+    assert all(p.requires_grad for p in model.parameters())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        create_encoder("single_resnet18", pretrained=True, allow_random_init=True)
+
+
+def test_cached_weights_are_found_in_torch_hub_and_hf_caches(empty_caches: Path) -> None:
+    from vsbench_backbones.googlenet import GoogLeNet
+    from vsbench_backbones.resnet import ResNet18
+    from vsbench_backbones.vgg import Vgg16
+
+    assert ResNet18.find_local_weights() is None
+    hub = empty_caches / "torch" / "hub" / "checkpoints"
+    hub.mkdir(parents=True)
+    (hub / "googlenet-1378be20.pth").write_bytes(b"x")
+    (hub / "resnet18-f37072fd.pth").write_bytes(b"x")
+    snapshot = empty_caches / "hf" / "models--timm--vgg16.tv_in1k" / "snapshots" / "abc"
+    snapshot.mkdir(parents=True)
+    (snapshot / "model.safetensors").write_bytes(b"x")
+    assert GoogLeNet.find_local_weights() == hub / "googlenet-1378be20.pth"
+    assert ResNet18.find_local_weights() == hub / "resnet18-f37072fd.pth"
+    assert Vgg16.find_local_weights() == snapshot / "model.safetensors"
+
+
+def test_cached_weights_load_with_pretrained_true(empty_caches: Path) -> None:
+    folder = empty_caches / "hf" / "models--timm--resnet18.a1_in1k" / "snapshots" / "abc"
+    folder.mkdir(parents=True)
+    path, state = random_resnet18_file(folder)
+    path.rename(folder / "model.safetensors")
+    encoder = create_encoder("siamese_resnet18", pretrained=True)
+    assert encoder.provenance["weights"] == f"cache:{folder / 'model.safetensors'}"
+    assert torch.equal(encoder.stem.bn1.running_var, state["bn1.running_var"])

@@ -1,0 +1,137 @@
+"""``vsbench train`` and ``vsbench evaluate``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+from vsbench.errors import UsageError
+
+
+def _pretrained(value: str) -> bool | str:
+    lowered = value.lower()
+    if lowered in ("true", "yes", "1", "imagenet"):
+        return True
+    if lowered in ("false", "no", "0", "none", "random"):
+        return False
+    if not Path(value).is_file():
+        raise UsageError(f"--pretrained {value}: expected true, false or an existing weights file")
+    return value
+
+
+def _devices(value: str) -> int | str:
+    return int(value) if value.isdigit() else value
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from vsbench.training.train import train
+
+    overrides = {
+        "epochs": args.epochs,
+        "finetune_epochs": args.finetune_epochs,
+        "batch_size": args.batch_size,
+        "lr": args.lr,
+        "loss": args.loss,
+        "num_workers": args.num_workers,
+    }
+    summary = train(
+        args.encoder,
+        args.data,
+        args.out,
+        profile=args.profile,
+        val_data=args.val_data,
+        seed=args.seed,
+        pretrained=None if args.pretrained is None else _pretrained(args.pretrained),
+        allow_random_init=True if args.allow_random_init else None,
+        precision=args.precision,
+        accelerator=args.accelerator,
+        devices=_devices(args.devices),
+        strategy=args.strategy,
+        num_nodes=args.num_nodes,
+        progress=not args.quiet,
+        **overrides,
+    )
+    best = summary["best"]
+    constant = summary["constant_predictor_val"]
+    print(
+        f"{args.encoder}: best epoch {summary['best_epoch']}, validation RL "
+        f"{best.get('val_rl', float('nan')):.6f} (constant predictor {constant['rl']:.6f}), "
+        f"median {best.get('val_median_t_m', float('nan')):.4f} m / "
+        f"{best.get('val_median_r_rad', float('nan')):.4f} rad; "
+        f"{summary['train_samples_per_s']:.1f} samples/s "
+        f"({summary['provenance']['precision']}); wrote {args.out}"
+    )
+    return 0
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from vsbench.training.train import evaluate
+
+    result = evaluate(
+        args.run,
+        args.data,
+        batch_size=args.batch_size,
+        precision=args.precision,
+        device=args.device,
+    )
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"{result['encoder']} on {result['data']} ({result['n']} pairs, {result['precision']})")
+    print(f"  RL            {result['rl']:.6f}   (constant predictor {result['constant_rl']:.6f})")
+    print(f"  median t err  {result['median_t_m']:.4f} m")
+    print(f"  median r err  {result['median_r_rad']:.4f} rad")
+    print(
+        f"  inference     {result['ms_per_pair']:.2f} ms/pair at batch {result['batch_size']}, "
+        f"{result['ms_per_pair_batch1']:.2f} ms/pair at batch 1"
+    )
+    return 0
+
+
+def add_commands(subparsers: Any) -> None:
+    """Add ``train`` and ``evaluate`` to the top-level ``vsbench`` parser."""
+    from vsbench.training.profiles import PROFILES
+    from vsbench.training.train import PRECISIONS
+
+    train = subparsers.add_parser("train", help="train an encoder with a pose head")
+    train.add_argument("--encoder", required=True, help="e.g. ours_resnet18 (vsbench models list)")
+    train.add_argument("--data", required=True, help="training dataset folder")
+    train.add_argument("--val-data", help="validation dataset folder (default: split off --data)")
+    train.add_argument("--out", required=True, help="run folder to write")
+    train.add_argument("--profile", default="quick", choices=list(PROFILES))
+    train.add_argument("--epochs", type=int, help="stage-1 epochs (default: the profile's)")
+    train.add_argument("--finetune-epochs", type=int, help="stage-2 epochs at the lower rate")
+    train.add_argument("--batch-size", type=int)
+    train.add_argument("--lr", type=float, help="stage-1 learning rate")
+    train.add_argument("--loss", choices=["mse", "eq1", "auto"])
+    train.add_argument("--num-workers", type=int, help="data loader worker processes")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--pretrained", help="true, false or a weights file (default: profile's)")
+    train.add_argument(
+        "--allow-random-init",
+        action="store_true",
+        help="start from random init where no ImageNet weights are cached",
+    )
+    train.add_argument(
+        "--precision",
+        default="auto",
+        choices=list(PRECISIONS),
+        help="auto: bf16 autocast on CPUs with native bf16, else fp32",
+    )
+    train.add_argument("--accelerator", default="auto", help="Lightning accelerator")
+    train.add_argument("--devices", default="auto", help="Lightning devices")
+    train.add_argument("--strategy", default="auto", help="Lightning strategy, e.g. ddp")
+    train.add_argument("--num-nodes", type=int, default=1)
+    train.add_argument("--quiet", action="store_true", help="no progress bar or model summary")
+    train.set_defaults(handler=cmd_train)
+
+    evaluate = subparsers.add_parser("evaluate", help="score a trained run on a dataset")
+    evaluate.add_argument("run", help="run folder written by vsbench train, or a checkpoint")
+    evaluate.add_argument("--data", required=True, help="dataset folder to score on")
+    evaluate.add_argument("--batch-size", type=int, default=64)
+    evaluate.add_argument("--precision", default="auto", choices=list(PRECISIONS))
+    evaluate.add_argument("--device", default="cpu", help="cpu or cuda")
+    evaluate.add_argument("--json", action="store_true", help="machine-readable output")
+    evaluate.set_defaults(handler=cmd_evaluate)
