@@ -317,7 +317,9 @@ def evaluate(
             labels.append(label)
         single = []
         for i in range(min(timing_pairs, len(dataset)) + 1):
-            current, reference = (torch.from_numpy(np.asarray(x))[None] for x in dataset[i][:2])
+            current, reference = (
+                torch.from_numpy(np.asarray(x))[None] for x in dataset[i % len(dataset)][:2]
+            )
             start = time.perf_counter()
             predict(current, reference)
             if target.type == "cuda":
