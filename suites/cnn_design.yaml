@@ -15,7 +15,7 @@ datasets:
 
 cells:
   - {id: constant, task: constant}
-  - {id: ours_resnet18_eq2, encoder: ours_resnet18, loss: eq2}
+  - {id: ours_resnet18_eq2, encoder: ours_resnet18, loss: auto}  # Eq. 2, learned balance
 
 matrix:
   encoder:

@@ -162,6 +162,22 @@ def build_parser() -> Parser:
     doctor = commands.add_parser("doctor", help="check torch, rendering, robosuite, weights")
     doctor.add_argument("--json", action="store_true", help="machine-readable output")
     doctor.set_defaults(handler=cmd_doctor)
+
+    # Each command group lives beside the code it drives; importing them is cheap.
+    from vsbench.data.cli import add_commands as add_data_commands
+    from vsbench.leaderboard.cli import add_commands as add_leaderboard_commands
+    from vsbench.models.cli import add_commands as add_model_commands
+    from vsbench.suites.cli import add_commands as add_suite_commands
+    from vsbench.training.cli import add_commands as add_training_commands
+
+    for add in (
+        add_data_commands,
+        add_model_commands,
+        add_training_commands,
+        add_suite_commands,
+        add_leaderboard_commands,
+    ):
+        add(commands)
     return parser
 
 

@@ -44,7 +44,7 @@ def test_cnn_design_has_the_papers_nine_rows_and_the_constant_baseline():
     assert sorted(ids[1:]) == sorted(spec.paper)
     assert len(spec.paper) == 9
     eq2 = next(c for c in spec.all_cells() if c.id == "ours_resnet18_eq2")
-    assert (eq2.encoder, eq2.loss) == ("ours_resnet18", "eq2")
+    assert (eq2.encoder, eq2.loss) == ("ours_resnet18", "auto")
 
 
 def test_matrix_expands_after_listed_cells(tmp_path):

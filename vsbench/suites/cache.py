@@ -1,28 +1,19 @@
-"""Where vsbench keeps what it computed: content-addressed cells, datasets and results."""
+"""Where a suite keeps what it computed: cells under content keys beside the dataset cache."""
 
 from __future__ import annotations
 
-import hashlib
-import json
 import os
 from pathlib import Path
-from typing import Any
 
+from vsbench.data.cache import content_key, home
 from vsbench.errors import UsageError
 
-
-def home() -> Path:
-    """``$VSBENCH_HOME``, or the user's cache folder (``$XDG_CACHE_HOME/vsbench``)."""
-    if os.environ.get("VSBENCH_HOME"):
-        return Path(os.environ["VSBENCH_HOME"]).expanduser()
-    cache = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(cache) / "vsbench"
+__all__ = ["cells_dir", "content_key", "ensure_writable", "home"]
 
 
-def content_key(data: Any) -> str:
-    """A stable hash of JSON-able data (key order does not matter)."""
-    text = json.dumps(data, sort_keys=True, separators=(",", ":"), default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:20]
+def cells_dir() -> Path:
+    """The folder that holds one suite cell (checkpoints, result) per content key."""
+    return home() / "cells"
 
 
 def ensure_writable(folder: Path, what: str) -> Path:

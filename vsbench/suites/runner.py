@@ -81,7 +81,7 @@ def check(spec: SuiteSpec, profile: Profile) -> list[str]:
 
     problems = []
     for name, dataset in spec.datasets.items():
-        problems += [f"dataset {name}: {p}" for p in datasets.check(dataset)]
+        problems += [f"dataset {name}: {p}" for p in datasets.check(dataset, profile)]
     for cell in spec.all_cells():
         problems += [f"cell {cell.id}: {p}" for p in tasks.check(cell)]
     return problems
@@ -174,7 +174,7 @@ def run_suite(
         for name, dataset in spec.datasets.items():
             if any(name in (c.train, c.val, c.test) for c in spec.all_cells()):
                 display.stage("data", f"dataset {name}")
-                ready[name] = datasets.ensure(dataset, profile, name, home)
+                ready[name] = datasets.ensure(dataset, profile)
         pending = []
         for cell in spec.all_cells():
             config = cell_config(spec, profile, cell)
@@ -183,7 +183,7 @@ def run_suite(
             key = cache.content_key(
                 {"config": config, "data": data_hashes, "vsbench": vsbench.__version__}
             )
-            cell_folder = home / "cells" / key
+            cell_folder = cache.cells_dir() / key
             finished = cell_folder / "result.json"
             if finished.exists():
                 result = read_result(finished)

@@ -16,14 +16,14 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
-class DatasetSpec(Strict):
+class SuiteDataset(Strict):
     """One dataset a suite needs. Its size comes from the profile's count for its role."""
 
     scene: str = "tabletop"
     preset: str = "lsd"
     role: Literal["train", "val", "test"] = "train"
     seed: int = 0
-    randomization: dict[str, bool] = Field(default_factory=dict)
+    randomization: dict[str, Any] = Field(default_factory=dict)
 
 
 class CellSpec(Strict):
@@ -32,7 +32,7 @@ class CellSpec(Strict):
     id: str
     task: str = "regression"
     encoder: str | None = None
-    loss: str = "ref_mse"
+    loss: str = "mse"
     train: str = "train"
     val: str | None = "val"
     test: str = "test"
@@ -51,7 +51,7 @@ class MatrixSpec(Strict):
     """Cells made from every combination of the listed encoders and losses."""
 
     encoder: list[str]
-    loss: list[str] = Field(default_factory=lambda: ["ref_mse"])
+    loss: list[str] = Field(default_factory=lambda: ["mse"])
     task: str = "regression"
     train: str = "train"
     val: str | None = "val"
@@ -73,7 +73,7 @@ class SuiteSpec(Strict):
     description: str = ""
     version: int = 1
     primary_metric: str
-    datasets: dict[str, DatasetSpec]
+    datasets: dict[str, SuiteDataset]
     cells: list[CellSpec] = Field(default_factory=list)
     matrix: MatrixSpec | None = None
     metrics: dict[str, MetricSpec]
