@@ -1,0 +1,508 @@
+"""The ``tabletop`` scene: a free-flying camera above a brick on a table among distractors.
+
+Everything is built in code from MuJoCo primitives and procedural textures; nothing is loaded
+from disk. The world has its origin at the centre of the table top (z up); the brick lies at the
+origin. Domain randomization (after Tobin et al. 2017) only writes model fields that the
+renderer reads every frame (material textures and colours, mocap positions, light settings,
+camera fovy), so re-randomizing costs well under a millisecond and needs no recompilation.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from vsbench.scenes import Randomization, Scene
+
+BRICK_SIZE = (0.20, 0.10, 0.06)  # metres, full extents along x, y, z
+TABLE_HALF = (1.20, 0.90)  # half extents of the table top, wider than the nominal view
+PLACEMENT_HALF = (0.85, 0.70)  # distractors stand within this part of the table
+TABLE_THICKNESS = 0.04
+TABLE_HEIGHT = 0.75  # table top above the floor
+MAX_LIGHTS = 4
+TEXTURE_PIXELS = 64
+TEXTURE_BANK_SEED = 20200709  # the bank is part of the scene, the same for every dataset
+BRICK_CLEARANCE = 0.22  # distractor centres stay this far from the brick centre
+
+# Camera above the brick centre, looking straight down. With a 90° field of view at 1 m every
+# corner of the brick stays in the image over the whole LSD range (tests check it); the
+# prototype's 0.8 m / 60° lost the brick centre in 1 % of LSD samples.
+CAMERA_HEIGHT = 1.0
+CAMERA_FOVY = 90.0
+
+# MuJoCo cameras look along −z with y up; OpenCV cameras look along +z with y down.
+OPENCV_TO_MUJOCO = np.diag([1.0, -1.0, -1.0])
+
+
+@dataclass(frozen=True)
+class Part:
+    """One primitive of a distractor, in the distractor's own frame (z up from the table)."""
+
+    kind: str  # MuJoCo geom type
+    size: tuple[float, ...]
+    pos: tuple[float, float, float]
+    euler: tuple[float, float, float] = (0.0, 0.0, 0.0)  # degrees
+
+
+@dataclass(frozen=True)
+class Distractor:
+    name: str
+    parts: tuple[Part, ...]
+    radius: float  # footprint radius, for non-overlapping placement
+
+
+def _cylinder(radius: float, half: float, z: float) -> Part:
+    return Part("cylinder", (radius, half), (0.0, 0.0, z))
+
+
+DISTRACTORS: tuple[Distractor, ...] = (
+    Distractor(
+        "mug",
+        (
+            _cylinder(0.040, 0.050, 0.050),
+            Part("capsule", (0.010, 0.025), (0.052, 0.0, 0.050)),
+        ),
+        0.065,
+    ),
+    Distractor(
+        "bottle",
+        (
+            _cylinder(0.035, 0.080, 0.080),
+            _cylinder(0.014, 0.035, 0.195),
+            _cylinder(0.016, 0.008, 0.235),
+        ),
+        0.040,
+    ),
+    Distractor(
+        "dumbbell",
+        (
+            Part("capsule", (0.012, 0.075), (0.0, 0.0, 0.035), (0.0, 90.0, 0.0)),
+            Part("cylinder", (0.035, 0.020), (0.070, 0.0, 0.035), (0.0, 90.0, 0.0)),
+            Part("cylinder", (0.035, 0.020), (-0.070, 0.0, 0.035), (0.0, 90.0, 0.0)),
+        ),
+        0.100,
+    ),
+    Distractor("can", (_cylinder(0.033, 0.060, 0.060),), 0.040),
+    Distractor("ball", (Part("sphere", (0.040,), (0.0, 0.0, 0.040)),), 0.045),
+    Distractor("book", (Part("box", (0.090, 0.065, 0.018), (0.0, 0.0, 0.018)),), 0.110),
+    Distractor("bowl", (_cylinder(0.065, 0.025, 0.025),), 0.070),
+    Distractor(
+        "marker", (Part("capsule", (0.009, 0.060), (0.0, 0.0, 0.009), (0.0, 90.0, 0.0)),), 0.070
+    ),
+    Distractor("fruit", (Part("ellipsoid", (0.060, 0.025, 0.025), (0.0, 0.0, 0.025)),), 0.065),
+    Distractor("block", (Part("box", (0.030, 0.030, 0.030), (0.0, 0.0, 0.030)),), 0.045),
+    Distractor("can", (_cylinder(0.033, 0.060, 0.060),), 0.040),
+    Distractor("box", (Part("box", (0.060, 0.040, 0.050), (0.0, 0.0, 0.050)),), 0.075),
+)
+
+# Where the distractors stand when their randomization is off: a fixed, plausible table.
+FIXED_DISTRACTORS: dict[int, tuple[float, float, float]] = {
+    0: (0.40, 0.30, 0.6),
+    1: (-0.45, 0.25, 0.0),
+    2: (-0.35, -0.35, 0.4),
+    5: (0.50, -0.30, -0.3),
+}
+
+# Fixed look when texture randomization is off: plain colours, no texture.
+FIXED_COLOURS = {
+    "floor": (0.45, 0.45, 0.48),
+    "table": (0.62, 0.46, 0.30),
+    "brick": (0.70, 0.24, 0.16),
+    "distractor": (0.35, 0.50, 0.70),
+}
+
+
+def _hidden_position(slot: int) -> tuple[float, float, float]:
+    # Far below the floor plane, which hides everything under it.
+    return (10.0 + slot, 0.0, -10.0)
+
+
+# --------------------------------------------------------------------------- textures
+
+
+def _value_noise(rng: np.random.Generator, pixels: int, cells: int) -> np.ndarray:
+    """Smooth noise in [0, 1]: a random coarse grid, bilinearly upsampled (tiles seamlessly)."""
+    grid = rng.random((cells, cells))
+    coords = np.arange(pixels) * cells / pixels
+    i0 = np.floor(coords).astype(int)
+    frac = coords - i0
+    frac = frac * frac * (3 - 2 * frac)
+    i1 = (i0 + 1) % cells
+    rows = grid[i0] * (1 - frac)[:, None] + grid[i1] * frac[:, None]
+    return rows[:, i0] * (1 - frac)[None, :] + rows[:, i1] * frac[None, :]
+
+
+def _pattern(rng: np.random.Generator, kind: str, pixels: int) -> np.ndarray:
+    """A greyscale pattern in [0, 1] of one kind, its parameters drawn from ``rng``."""
+    y, x = np.mgrid[0:pixels, 0:pixels] / pixels
+    if kind == "checker":
+        k = int(rng.integers(2, 9))
+        return ((np.floor(x * k) + np.floor(y * k)) % 2).astype(float)
+    if kind == "stripes":
+        k = int(rng.integers(2, 12))
+        return ((np.floor((x if rng.random() < 0.5 else y) * k * 2)) % 2).astype(float)
+    if kind == "noise":
+        octaves = [_value_noise(rng, pixels, c) / (i + 1) for i, c in enumerate((4, 8, 16))]
+        total = sum(octaves)
+        return (total - total.min()) / (np.ptp(total) + 1e-9)
+    if kind == "marble":
+        noise = _value_noise(rng, pixels, 8)
+        k = int(rng.integers(1, 5))
+        return 0.5 + 0.5 * np.sin(2 * np.pi * (k * x + 1.5 * noise))
+    if kind == "grid":
+        k = int(rng.integers(3, 10))
+        width = 0.08 + 0.1 * rng.random()
+        return (((x * k) % 1 < width) | ((y * k) % 1 < width)).astype(float)
+    if kind == "dots":
+        k = int(rng.integers(3, 9))
+        r = 0.15 + 0.25 * rng.random()
+        return (np.hypot((x * k) % 1 - 0.5, (y * k) % 1 - 0.5) < r).astype(float)
+    if kind == "speckle":
+        return (rng.random((pixels, pixels)) < 0.3 + 0.4 * rng.random()).astype(float)
+    raise ValueError(kind)
+
+
+PATTERNS = ("checker", "stripes", "noise", "marble", "grid", "dots", "speckle")
+
+
+def texture_bank(count: int = 27, pixels: int = TEXTURE_PIXELS) -> list[np.ndarray]:
+    """``count`` procedural RGB textures (uint8, pixels×pixels×3), the same on every call.
+
+    The first is plain white; each other one mixes two light colours by a pattern. Per-sample
+    colour comes from the material tint.
+    """
+    rng = np.random.default_rng(TEXTURE_BANK_SEED)
+    # Texture 0 is plain white: "untextured" materials use it, because a material switched to
+    # no texture at run time (mat_texid -1) keeps drawing with whatever texture was bound last.
+    bank = [np.full((pixels, pixels, 3), 255, dtype=np.uint8)]
+    for i in range(count):
+        pattern = _pattern(rng, PATTERNS[i % len(PATTERNS)], pixels)[..., None]
+        a, b = rng.uniform(0.35, 1.0, size=(2, 3))
+        bank.append(np.round(255 * (a * pattern + b * (1 - pattern))).astype(np.uint8))
+    return bank
+
+
+# --------------------------------------------------------------------------- model
+
+
+def _fmt(values: Any) -> str:
+    return " ".join(f"{float(v):.6g}" for v in np.atleast_1d(values))
+
+
+def build_mjcf(size: int) -> str:
+    """The scene's MJCF: floor, table, brick, every distractor slot, lights and the camera."""
+    top = -TABLE_THICKNESS / 2
+    floor_z = -TABLE_HEIGHT
+    leg_half = (TABLE_HEIGHT - TABLE_THICKNESS) / 2
+    materials = ["floor", "table", "brick"] + [f"distractor{i}" for i in range(len(DISTRACTORS))]
+    lines = [
+        '<mujoco model="tabletop">',
+        f'  <visual><global offwidth="{max(size, 64)}" offheight="{max(size, 64)}"/>',
+        '    <quality shadowsize="1024"/>',
+        '    <headlight ambient="0.1 0.1 0.1" diffuse="0 0 0" specular="0 0 0"/></visual>',
+        "  <asset>",
+        *(f'    <material name="{m}" texuniform="true"/>' for m in materials),
+        "  </asset>",
+        "  <worldbody>",
+        f'    <geom name="floor" type="plane" size="6 6 0.1" pos="0 0 {floor_z}" '
+        'material="floor"/>',
+        f'    <geom name="table" type="box" size="{TABLE_HALF[0]} {TABLE_HALF[1]} '
+        f'{TABLE_THICKNESS / 2}" pos="0 0 {top}" material="table"/>',
+    ]
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            x, y = sx * (TABLE_HALF[0] - 0.05), sy * (TABLE_HALF[1] - 0.05)
+            lines.append(
+                f'    <geom type="box" size="0.03 0.03 {leg_half}" '
+                f'pos="{x} {y} {-TABLE_THICKNESS - leg_half}" material="table"/>'
+            )
+    bx, by, bz = (s / 2 for s in BRICK_SIZE)
+    lines.append(
+        f'    <geom name="brick" type="box" size="{bx} {by} {bz}" pos="0 0 {bz}" material="brick"/>'
+    )
+    for slot, distractor in enumerate(DISTRACTORS):
+        lines.append(
+            f'    <body name="distractor{slot}" mocap="true" pos="{_fmt(_hidden_position(slot))}">'
+        )
+        for part in distractor.parts:
+            lines.append(
+                f'      <geom type="{part.kind}" size="{_fmt(part.size)}" pos="{_fmt(part.pos)}" '
+                f'euler="{_fmt(part.euler)}" material="distractor{slot}"/>'
+            )
+        lines.append("    </body>")
+    for i in range(MAX_LIGHTS):
+        lines.append(
+            f'    <light name="light{i}" pos="0 0 2" dir="0 0 -1" cutoff="70" castshadow="false"/>'
+        )
+    lines += [
+        f'    <camera name="eye" pos="0 0 {CAMERA_HEIGHT}" fovy="{CAMERA_FOVY}"/>',
+        "  </worldbody>",
+        "</mujoco>",
+    ]
+    return "\n".join(lines)
+
+
+def build_model(size: int) -> Any:
+    """Compile the scene with its procedural texture bank attached."""
+    import mujoco
+
+    spec = mujoco.MjSpec.from_string(build_mjcf(size))
+    for i, image in enumerate(texture_bank()):
+        texture = spec.add_texture(
+            name=f"bank{i}",
+            type=mujoco.mjtTexture.mjTEXTURE_2D,
+            width=image.shape[1],
+            height=image.shape[0],
+            nchannel=3,
+        )
+        texture.data = image.tobytes()
+    return spec.compile()
+
+
+def _random_colour(rng: np.random.Generator) -> np.ndarray:
+    """An RGB colour with uniformly random hue, any saturation and a not-too-dark value."""
+    import colorsys
+
+    h, s, v = rng.random(), rng.random(), rng.uniform(0.25, 1.0)
+    return np.array(colorsys.hsv_to_rgb(h, s, v))
+
+
+class TabletopScene(Scene):
+    """Free-flying camera above a brick on a table among distractors (MuJoCo, randomized)."""
+
+    version = "1"
+
+    def __init__(
+        self,
+        seed: int = 0,
+        randomization: Randomization | str | None = None,
+        size: int = 64,
+        camera_height: float = CAMERA_HEIGHT,
+        fovy: float = CAMERA_FOVY,
+    ) -> None:
+        super().__init__(seed=seed, randomization=randomization, size=size)
+        os.environ.setdefault("MUJOCO_GL", "egl")
+        import mujoco
+
+        self._mujoco = mujoco
+        self.camera_height = float(camera_height)
+        self.fovy = float(fovy)
+        self.model = build_model(size)
+        self.data = mujoco.MjData(self.model)
+        self._renderer: Any = None
+        m = self.model
+        self._camera = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "eye")
+        self.brick_geom = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "brick")
+        self._materials = {
+            name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_MATERIAL, name)
+            for name in ["floor", "table", "brick"]
+            + [f"distractor{i}" for i in range(len(DISTRACTORS))]
+        }
+        self._textures = [
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TEXTURE, f"bank{i}") for i in range(m.ntex)
+        ]
+        self._mocap = [
+            int(m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"distractor{i}")])
+            for i in range(len(DISTRACTORS))
+        ]
+        self.current_fovy = self.fovy
+        self.randomize(seed)
+
+    # ----------------------------------------------------------------- camera
+
+    def intrinsics(self) -> np.ndarray:
+        focal = (self.size / 2) / np.tan(np.radians(self.current_fovy) / 2)
+        centre = (self.size - 1) / 2
+        return np.array([[focal, 0.0, centre], [0.0, focal, centre], [0.0, 0.0, 1.0]])
+
+    def nominal_pose(self) -> np.ndarray:
+        pose = np.eye(4)
+        pose[:3, :3] = np.diag([1.0, -1.0, -1.0])  # looking straight down, image x along world x
+        pose[:3, 3] = (0.0, 0.0, BRICK_SIZE[2] / 2 + self.camera_height)
+        return pose
+
+    def target_corners(self) -> np.ndarray:
+        """The brick's 8 corners in world coordinates, ``(8, 3)``."""
+        half = np.asarray(BRICK_SIZE) / 2
+        signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+        return signs * half + np.array([0.0, 0.0, half[2]])
+
+    # ----------------------------------------------------------------- randomization
+
+    def randomize(self, seed: int) -> None:
+        # One stream per factor, so switching a factor off leaves the others' draws unchanged.
+        streams = np.random.SeedSequence([int(seed)]).spawn(4)
+        texture, distractors, lighting, fovy = (np.random.default_rng(s) for s in streams)
+        r = self.randomization
+        self._set_appearance(texture if r.texture else None)
+        self._set_distractors(distractors if r.distractors else None)
+        self._set_lights(lighting if r.lighting else None)
+        jitter = r.fovy_jitter * (2 * fovy.random() - 1) if r.fovy_jitter else 0.0
+        self.current_fovy = self.fovy + jitter
+        self.model.cam_fovy[self._camera] = self.current_fovy
+        self._mujoco.mj_kinematics(self.model, self.data)
+
+    def _set_appearance(self, rng: np.random.Generator | None) -> None:
+        m = self.model
+        role = int(self._mujoco.mjtTextureRole.mjTEXROLE_RGB)
+        for name, mat in self._materials.items():
+            if rng is None:
+                fixed = FIXED_COLOURS.get(name, FIXED_COLOURS["distractor"])
+                m.mat_texid[mat, role] = self._textures[0]
+                m.mat_rgba[mat] = (*fixed, 1.0)
+                m.mat_specular[mat] = 0.3
+                m.mat_shininess[mat] = 0.3
+                continue
+            # One in five surfaces is plain (bank texture 0), the rest get a patterned texture.
+            textured = rng.random() < 0.8
+            pattern = int(rng.integers(1, len(self._textures)))
+            m.mat_texid[mat, role] = self._textures[pattern if textured else 0]
+            repeat = rng.uniform(1.0, 12.0) if name in ("floor", "table") else rng.uniform(5, 30)
+            m.mat_texrepeat[mat] = (repeat, repeat)
+            m.mat_rgba[mat] = (*_random_colour(rng), 1.0)
+            m.mat_specular[mat] = rng.uniform(0.0, 0.8)
+            m.mat_shininess[mat] = rng.uniform(0.0, 1.0)
+
+    def _set_distractors(self, rng: np.random.Generator | None) -> None:
+        if rng is None:
+            placements = FIXED_DISTRACTORS
+        else:
+            count = int(rng.integers(2, 9))
+            slots = rng.permutation(len(DISTRACTORS))[:count]
+            placements = self._place(rng, [int(s) for s in slots])
+        for slot, mocap in enumerate(self._mocap):
+            if slot in placements:
+                x, y, yaw = placements[slot]
+                self.data.mocap_pos[mocap] = (x, y, 0.0)
+                self.data.mocap_quat[mocap] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+            else:
+                self.data.mocap_pos[mocap] = _hidden_position(slot)
+                self.data.mocap_quat[mocap] = (1.0, 0.0, 0.0, 0.0)
+
+    @staticmethod
+    def _place(rng: np.random.Generator, slots: list[int]) -> dict[int, tuple[float, float, float]]:
+        """Non-overlapping spots on the table, clear of the brick; slots that find no spot in
+        a few tries stay off the table."""
+        placed: dict[int, tuple[float, float, float]] = {}
+        for slot in slots:
+            radius = DISTRACTORS[slot].radius
+            for _ in range(20):
+                x = rng.uniform(-PLACEMENT_HALF[0] + radius, PLACEMENT_HALF[0] - radius)
+                y = rng.uniform(-PLACEMENT_HALF[1] + radius, PLACEMENT_HALF[1] - radius)
+                if np.hypot(x, y) < BRICK_CLEARANCE + radius:
+                    continue
+                if all(
+                    np.hypot(x - px, y - py) > radius + DISTRACTORS[other].radius + 0.01
+                    for other, (px, py, _) in placed.items()
+                ):
+                    placed[slot] = (x, y, rng.uniform(-np.pi, np.pi))
+                    break
+        return placed
+
+    def _set_lights(self, rng: np.random.Generator | None) -> None:
+        m = self.model
+        shadows = self.randomization.shadows
+        if rng is None:
+            count = 2
+            positions = np.array([[0.8, 0.6, 2.0], [-0.8, -0.4, 1.8]])
+            colours = np.array([[0.7, 0.7, 0.7], [0.4, 0.4, 0.4]])
+            ambient = 0.15
+        else:
+            count = int(rng.integers(1, MAX_LIGHTS + 1))
+            positions = np.column_stack(
+                [
+                    rng.uniform(-1.5, 1.5, count),
+                    rng.uniform(-1.5, 1.5, count),
+                    rng.uniform(0.8, 2.5, count),
+                ]
+            )
+            intensity = rng.uniform(0.6, 1.6) * rng.dirichlet(np.ones(count))
+            tint = 1.0 - 0.4 * rng.random((count, 3))  # from white towards any hue
+            colours = intensity[:, None] * tint / tint.max(axis=1, keepdims=True)
+            ambient = rng.uniform(0.1, 0.35)
+        m.vis.headlight.ambient[:] = ambient
+        for i in range(MAX_LIGHTS):
+            on = i < count
+            m.light_active[i] = on
+            m.light_castshadow[i] = on and shadows
+            if not on:
+                continue
+            aim = (
+                np.array([0.0, 0.0, 0.0])
+                if rng is None
+                else np.append(rng.uniform(-0.3, 0.3, 2), 0.0)
+            )
+            direction = aim - positions[i]
+            m.light_pos[i] = positions[i]
+            m.light_dir[i] = direction / np.linalg.norm(direction)
+            m.light_diffuse[i] = colours[i]
+            m.light_specular[i] = 0.3 * colours[i]
+            m.light_ambient[i] = 0.0
+
+    # ----------------------------------------------------------------- rendering
+
+    def _ready_renderer(self) -> Any:
+        if self._renderer is None:
+            mujoco = self._mujoco
+            self._renderer = mujoco.Renderer(self.model, self.size, self.size)
+            flags = self._renderer.scene.flags
+            flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.randomization.shadows
+            flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False
+        return self._renderer
+
+    def _place_camera(self, pose: np.ndarray) -> None:
+        mujoco = self._mujoco
+        rotation = np.asarray(pose[:3, :3], dtype=np.float64) @ OPENCV_TO_MUJOCO
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, rotation.reshape(-1))
+        self.model.cam_pos[self._camera] = pose[:3, 3]
+        self.model.cam_quat[self._camera] = quat
+        # mj_kinematics does not move cameras; mj_camlight does.
+        mujoco.mj_camlight(self.model, self.data)
+
+    def render(self, poses: np.ndarray) -> np.ndarray:
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
+        renderer = self._ready_renderer()
+        images = np.empty((len(poses), self.size, self.size, 3), dtype=np.uint8)
+        for i, pose in enumerate(poses):
+            self._place_camera(pose)
+            renderer.update_scene(self.data, camera=self._camera)
+            images[i] = renderer.render()
+        return images
+
+    def render_target_mask(self, poses: np.ndarray) -> np.ndarray:
+        """``(B, size, size)`` bool: the pixels where the brick is seen at each pose.
+
+        A segmentation render, in which every object has its own unique colour (its id).
+        """
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
+        renderer = self._ready_renderer()
+        masks = np.empty((len(poses), self.size, self.size), dtype=bool)
+        renderer.enable_segmentation_rendering()
+        try:
+            for i, pose in enumerate(poses):
+                self._place_camera(pose)
+                renderer.update_scene(self.data, camera=self._camera)
+                ids = renderer.render()
+                masks[i] = (ids[..., 0] == self.brick_geom) & (
+                    ids[..., 1] == int(self._mujoco.mjtObj.mjOBJ_GEOM)
+                )
+        finally:
+            renderer.disable_segmentation_rendering()
+        return masks
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            **super().describe(),
+            "camera_height": self.camera_height,
+            "fovy": self.fovy,
+            "brick_size": list(BRICK_SIZE),
+        }
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
