@@ -54,7 +54,7 @@ def create_encoder(
             warnings.warn(f"{exc}; starting {entry.backbone.name} from random init", stacklevel=2)
         backbone = entry.backbone.obj()
         encoder = fusion.build(backbone, False)
-    loaded = backbone.weights != "random"
+    loaded = getattr(backbone, "weights", "random") != "random"
     if loaded:
         encoder.freeze_stem()
     encoder.provenance = {
@@ -63,7 +63,9 @@ def create_encoder(
         "backbone": entry.backbone.name,
         "plugin": entry.plugin,
         "pretrained_requested": str(pretrained) if not isinstance(pretrained, bool) else pretrained,
-        "weights": backbone.weights if not fallback else "random (no local weights; allowed)",
+        "weights": getattr(backbone, "weights", "random")
+        if not fallback
+        else "random (no local weights; allowed)",
         "stem_frozen": loaded,
     }
     encoder.mean = tuple(backbone.mean)
