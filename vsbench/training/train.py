@@ -318,7 +318,7 @@ def evaluate(
         single = []
         for i in range(min(timing_pairs, len(dataset)) + 1):
             current, reference = (
-                torch.from_numpy(np.asarray(x))[None] for x in dataset[i % len(dataset)][:2]
+                torch.from_numpy(np.array(x))[None] for x in dataset[i % len(dataset)][:2]
             )
             start = time.perf_counter()
             predict(current, reference)
