@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from vsbench.metrics import constant_predictor_metrics, pose_metrics, regression_loss, so3_exp
+from vsbench.geometry import theta_u_to_matrix_torch
+from vsbench.metrics import constant_predictor_metrics, pose_metrics, regression_loss
 
 
 def test_rl_is_the_reference_codes_normalised_mse() -> None:
@@ -34,7 +35,9 @@ def test_rotation_error_is_the_geodesic_angle() -> None:
     label = torch.tensor([[0.0, 0.0, 0.0, 0.0, 0.0, 0.4]])
     pred = torch.tensor([[0.0, 0.0, 0.0, 0.0, 0.0, 0.1]])
     assert pose_metrics(pred, label)["median_r_rad"] == pytest.approx(0.3, abs=1e-6)
-    rotation = so3_exp(torch.tensor([[0.0, 0.0, math.pi / 2]], dtype=torch.float64))[0]
+    rotation = theta_u_to_matrix_torch(
+        torch.tensor([[0.0, 0.0, math.pi / 2]], dtype=torch.float64)
+    )[0]
     assert torch.allclose(
         rotation @ torch.tensor([1.0, 0, 0], dtype=torch.float64),
         torch.tensor([0.0, 1.0, 0.0], dtype=torch.float64),

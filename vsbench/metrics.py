@@ -6,6 +6,7 @@ from typing import Any
 
 import torch
 
+from vsbench.geometry import theta_u_to_matrix_torch
 from vsbench.losses import BETA
 
 
@@ -17,23 +18,10 @@ def regression_loss(prediction: torch.Tensor, label: torch.Tensor, beta: float =
     return float((mse_t + beta * mse_r) / (1 + beta))
 
 
-def so3_exp(theta_u: torch.Tensor) -> torch.Tensor:
-    """Rotation matrices ``(N, 3, 3)`` from axis-angle vectors ``(N, 3)`` (Rodrigues)."""
-    theta = torch.linalg.vector_norm(theta_u, dim=-1, keepdim=True)
-    small = theta < 1e-8
-    axis = torch.where(small, torch.zeros_like(theta_u), theta_u / theta.clamp_min(1e-12))
-    x, y, z = axis.unbind(-1)
-    zero = torch.zeros_like(x)
-    k = torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], dim=-1).view(-1, 3, 3)
-    theta = theta.unsqueeze(-1)
-    eye = torch.eye(3, dtype=theta_u.dtype, device=theta_u.device).expand_as(k)
-    return eye + torch.sin(theta) * k + (1 - torch.cos(theta)) * (k @ k)
-
-
 def rotation_errors(prediction: torch.Tensor, label: torch.Tensor) -> torch.Tensor:
     """Geodesic angle (rad) between predicted and true rotations, per pair."""
-    r_hat = so3_exp(prediction[:, 3:6].double())
-    r = so3_exp(label[:, 3:6].double())
+    r_hat = theta_u_to_matrix_torch(prediction[:, 3:6].double())
+    r = theta_u_to_matrix_torch(label[:, 3:6].double())
     cos = ((r_hat.transpose(1, 2) @ r).diagonal(dim1=1, dim2=2).sum(-1) - 1) / 2
     return torch.arccos(cos.clamp(-1.0, 1.0))
 

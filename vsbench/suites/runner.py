@@ -10,10 +10,11 @@ from pathlib import Path
 from typing import Any
 
 import vsbench
-from vsbench import plugins
+from vsbench import plugins, provenance
 from vsbench.errors import UsageError
-from vsbench.leaderboard.results import CellResult, read_result, write_json_atomic, write_result
-from vsbench.suites import cache, provenance
+from vsbench.leaderboard.results import CellResult, read_result, write_result
+from vsbench.provenance import write_json_atomic
+from vsbench.suites import cache
 from vsbench.suites.profiles import Profile, get_profile
 from vsbench.suites.spec import CellSpec, SuiteSpec, load_spec
 

@@ -92,8 +92,8 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
 def add_commands(subparsers: Any) -> None:
     """Add ``train`` and ``evaluate`` to the top-level ``vsbench`` parser."""
+    from vsbench.training.precision import PRECISIONS
     from vsbench.training.profiles import PROFILES
-    from vsbench.training.train import PRECISIONS
 
     train = subparsers.add_parser("train", help="train an encoder with a pose head")
     train.add_argument("--encoder", required=True, help="e.g. ours_resnet18 (vsbench models list)")

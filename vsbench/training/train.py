@@ -13,10 +13,6 @@ from __future__ import annotations
 
 import contextlib
 import importlib.util
-import json
-import os
-import subprocess
-import tempfile
 import time
 import warnings
 from pathlib import Path
@@ -26,51 +22,9 @@ import numpy as np
 import torch
 
 from vsbench.errors import UsageError
+from vsbench.provenance import git_commit, versions, write_json_atomic
+from vsbench.training.precision import resolve_precision
 from vsbench.training.profiles import TrainingProfile, get_profile
-
-PRECISIONS = ("auto", "32-true", "bf16-mixed", "16-mixed")
-
-
-def resolve_precision(precision: str, accelerator: str = "auto") -> str:
-    """``auto``: bf16 autocast on a CPU with native bf16 (AMX / AVX-512 BF16), else fp32."""
-    from vsbench.hardware import cpu_has_fast_bf16
-
-    if precision not in PRECISIONS:
-        raise UsageError(f"unknown precision '{precision}' (allowed: {', '.join(PRECISIONS)})")
-    if precision != "auto":
-        return precision
-    on_cpu = accelerator == "cpu" or (accelerator == "auto" and not torch.cuda.is_available())
-    return "bf16-mixed" if on_cpu and cpu_has_fast_bf16() else "32-true"
-
-
-def _git_commit() -> str:
-    try:
-        done = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            cwd=Path(__file__).parent,
-            capture_output=True,
-            text=True,
-            timeout=5,
-        )
-    except (OSError, subprocess.SubprocessError):
-        return ""
-    return done.stdout.strip() if done.returncode == 0 else ""
-
-
-def versions() -> dict[str, str]:
-    import pytorch_lightning
-    import timm
-    import torchvision
-
-    import vsbench
-
-    return {
-        "vsbench": vsbench.__version__,
-        "torch": torch.__version__,
-        "torchvision": torchvision.__version__,
-        "timm": timm.__version__,
-        "pytorch_lightning": pytorch_lightning.__version__,
-    }
 
 
 def _dataset(data: Any) -> tuple[Any, str]:
@@ -79,14 +33,6 @@ def _dataset(data: Any) -> tuple[Any, str]:
     if isinstance(data, (str, Path)):
         return load_pairs(data), str(data)
     return data, type(data).__name__
-
-
-def _write_json(path: Path, content: dict[str, Any]) -> None:
-    handle, temp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    with os.fdopen(handle, "w") as stream:
-        json.dump(content, stream, indent=2, default=str)
-        stream.write("\n")
-    os.replace(temp, path)
 
 
 def _loggers(out: Path) -> list[Any]:
@@ -196,7 +142,7 @@ def train(
             "num_nodes": num_nodes,
         },
         "versions": versions(),
-        "git_commit": _git_commit(),
+        "git_commit": git_commit(),
         "hardware": hardware.summary(),
     }
 
@@ -262,7 +208,7 @@ def train(
         "provenance": provenance,
     }
     if trainer.is_global_zero:
-        _write_json(out / "train.json", summary)
+        write_json_atomic(out / "train.json", summary)
     return summary
 
 
