@@ -21,3 +21,11 @@ def register_heads(register: Register) -> None:
 
     register("pose", PoseHead)
     register("classifier", ClassifierHead)
+
+
+@hookimpl
+def register_executors(register: Register) -> None:
+    from vsbench.suites.executors import LocalExecutor, RayExecutor
+
+    register("local", LocalExecutor)
+    register("ray", RayExecutor)

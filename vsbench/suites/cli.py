@@ -57,9 +57,10 @@ def cmd_show(args: argparse.Namespace) -> int:
     profile = get_profile(args.profile)
     print(f"{spec.name} v{spec.version} ({path})\n{spec.description}\n")
     print(f"profile {profile.name}: {profile.description}")
+    training = profile.training
     print(
-        f"  images {profile.image_size}², pairs {profile.pairs}, epochs {profile.epochs}"
-        f" + {profile.finetune_epochs} fine-tune, batch {profile.batch_size}\n"
+        f"  images {profile.image_size}², pairs {profile.pairs}, epochs {training.epochs}"
+        f" + {training.finetune_epochs} fine-tune, batch {training.batch_size}\n"
     )
     for cell in spec.all_cells():
         what = cell.encoder or ""

@@ -1,12 +1,18 @@
-"""Profiles: how big a suite runs. A profile scales sizes and schedules, never the methods."""
+"""Profiles: how big a suite runs. A profile scales sizes and schedules, never the methods.
+
+Data sizes and servo lengths live here; the training schedule of the same name lives in
+``vsbench.training.profiles``.
+"""
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict
 
 from vsbench.errors import UsageError
+from vsbench.training.profiles import TrainingProfile
+from vsbench.training.profiles import get_profile as get_training_profile
 
 
 class Profile(BaseModel):
@@ -16,18 +22,17 @@ class Profile(BaseModel):
     description: str
     image_size: int
     pairs: dict[Literal["train", "val", "test"], int]
-    epochs: int
-    finetune_epochs: int
-    batch_size: int
-    lr: float = 1e-4
-    finetune_lr: float = 1e-5
-    weight_decay: float = 4e-5
-    precision: Literal["auto", "bf16", "fp32"] = "auto"
-    pretrained: bool = True
-    allow_random_init: bool = True
     data_workers: int = 2
     episodes: int = 100
     steps: int = 200
+
+    @property
+    def training(self) -> TrainingProfile:
+        return get_training_profile(self.name)
+
+    def identity(self) -> dict[str, Any]:
+        """Everything a result depends on, the training schedule included."""
+        return {**self.model_dump(), "training": self.training.to_dict()}
 
 
 PROFILES: dict[str, Profile] = {
@@ -36,9 +41,6 @@ PROFILES: dict[str, Profile] = {
         description="seconds: tiny images and sets, for tests of the machinery",
         image_size=32,
         pairs={"train": 64, "val": 16, "test": 32},
-        epochs=1,
-        finetune_epochs=0,
-        batch_size=16,
         data_workers=1,
         episodes=2,
         steps=10,
@@ -48,21 +50,14 @@ PROFILES: dict[str, Profile] = {
         description="the default: a 2-core laptop CPU, a suite in under an hour",
         image_size=64,
         pairs={"train": 16000, "val": 1000, "test": 2000},
-        epochs=2,
-        finetune_epochs=1,
-        batch_size=32,
         episodes=20,
         steps=100,
     ),
     "paper": Profile(
         name="paper",
-        description="the paper's scale: 224x224, 50 + 20 epochs, 100 x 200-step episodes; GPUs",
+        description="the paper's scale: 224², 50 + 20 epochs, 100 × 200-step episodes; GPUs",
         image_size=224,
         pairs={"train": 20000, "val": 2000, "test": 2000},
-        epochs=50,
-        finetune_epochs=20,
-        batch_size=50,
-        allow_random_init=False,
         episodes=100,
         steps=200,
     ),

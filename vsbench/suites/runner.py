@@ -95,7 +95,7 @@ def cell_config(spec: SuiteSpec, profile: Profile, cell: CellSpec) -> dict[str, 
         "suite": spec.name,
         "suite_version": spec.version,
         "cell": cell.model_dump(),
-        "profile": profile.model_dump(),
+        "profile": profile.identity(),
         "datasets": {
             role: spec.datasets[name].model_dump() for role, name in roles.items() if name
         },

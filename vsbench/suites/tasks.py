@@ -1,0 +1,114 @@
+"""What a suite cell does, by task: train and score a regressor, or score the constant baseline.
+
+Each task returns the cell's metrics (keys named in the suite's ``metrics:``) and the
+provenance of its weights.
+"""
+
+from __future__ import annotations
+
+import shutil
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+from vsbench.errors import UsageError
+from vsbench.leaderboard.results import MetricValue
+
+if TYPE_CHECKING:
+    from vsbench.suites.runner import PreparedCell
+    from vsbench.suites.spec import CellSpec
+
+Stage = Callable[[str], None]
+Outcome = tuple[dict[str, MetricValue], dict[str, Any]]
+
+
+def _offline_metrics(scores: dict[str, Any]) -> dict[str, MetricValue]:
+    n = int(scores["n"])
+    return {
+        "rl": MetricValue(value=scores["rl"], n=n),
+        "median_t": MetricValue(value=scores["median_t_m"], n=n),
+        "median_r": MetricValue(value=scores["median_r_rad"], n=n),
+    }
+
+
+def run_constant(prepared: PreparedCell, stage: Stage) -> Outcome:
+    """Always predict the training set's mean label: what a model that learned nothing scores."""
+    import numpy as np
+
+    from vsbench.data.dataset import load_dataset
+    from vsbench.metrics import constant_predictor_metrics
+
+    stage("evaluate")
+    mean = np.asarray(load_dataset(prepared.datasets["train"]).labels, dtype=np.float64).mean(0)
+    test = load_dataset(prepared.datasets["test"])
+    scores = constant_predictor_metrics(mean, np.array(test.labels))  # a writable copy
+    metrics = _offline_metrics(scores)
+    metrics["params"] = MetricValue(value=0.0)
+    return metrics, {"weights": "none: the training set's mean label", "label_mean": mean.tolist()}
+
+
+def run_regression(prepared: PreparedCell, stage: Stage) -> Outcome:
+    """Train the cell's encoder with a pose head, then score it on the test set."""
+    from vsbench.models.factory import parameter_count
+    from vsbench.training.train import evaluate, train
+
+    cell = prepared.cell
+    run = prepared.folder / "run"
+    if run.exists():  # what a killed attempt left behind; its result was never recorded
+        shutil.rmtree(run)
+    stage("train")
+    summary = train(
+        cell.encoder,
+        prepared.datasets["train"],
+        run,
+        profile=prepared.profile.training,
+        val_data=prepared.datasets.get("val"),
+        seed=cell.seed,
+        loss=cell.loss,
+        progress=False,
+        **cell.params,
+    )
+    stage("evaluate")
+    scores = evaluate(run, prepared.datasets["test"])
+    metrics = _offline_metrics(scores)
+    metrics["params"] = MetricValue(value=float(parameter_count(cell.encoder)))
+    metrics["train_time"] = MetricValue(value=summary["wall_s"])
+    metrics["inference_ms"] = MetricValue(value=scores["ms_per_pair_batch1"])
+    weights = {
+        **summary["provenance"]["model"],
+        "precision": summary["provenance"]["precision"],
+        "best_epoch": summary["best_epoch"],
+        "train_samples_per_s": summary["train_samples_per_s"],
+        "run": str(run),
+    }
+    return metrics, weights
+
+
+TASKS: dict[str, Callable[[PreparedCell, Stage], Outcome]] = {
+    "regression": run_regression,
+    "constant": run_constant,
+}
+
+
+def check(cell: CellSpec) -> list[str]:
+    """Every problem with the names a cell uses."""
+    from vsbench import plugins
+    from vsbench.losses import LOSSES
+
+    if cell.task not in TASKS:
+        return [f"unknown task '{cell.task}' (allowed: {', '.join(TASKS)})"]
+    problems = []
+    if cell.task == "regression":
+        if not cell.encoder:
+            problems.append("task regression needs an encoder")
+        else:
+            try:
+                plugins.get("encoder", cell.encoder)
+            except UsageError as exc:
+                problems.append(str(exc))
+        if cell.loss not in LOSSES:
+            problems.append(f"unknown loss '{cell.loss}' (allowed: {', '.join(LOSSES)})")
+    return problems
+
+
+def run(prepared: PreparedCell, stage: Stage) -> Outcome:
+    return TASKS[prepared.cell.task](prepared, stage)
