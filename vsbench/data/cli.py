@@ -78,7 +78,7 @@ def cmd_combine(args: argparse.Namespace) -> int:
 
     out = combine_datasets(args.dirs, args.out)
     manifest = read_manifest(out)
-    counts = ", ".join(f"{k} {v}" for k, v in manifest["counts"].items())
+    counts = ", ".join(f"{k} {manifest['counts'].get(k, 0)}" for k in ("pairs", "lsd", "ssd"))
     print(f"{out}  ({counts})")
     return 0
 

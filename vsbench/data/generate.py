@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import multiprocessing
+import os
 import platform
 import sys
 from collections.abc import Iterator, Mapping
@@ -195,6 +196,9 @@ _worker_queue: Any = None
 def _init_worker(queue: Any) -> None:
     global _worker_queue
     _worker_queue = queue
+    # Parallelism comes from the processes; a software GL rasterizer (Mesa llvmpipe) that also
+    # starts a thread per core in each of them only oversubscribes the CPUs.
+    os.environ.setdefault("LP_NUM_THREADS", "1")
 
 
 def _scene_for(spec: DatasetSpec) -> Scene:

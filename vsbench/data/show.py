@@ -36,7 +36,7 @@ def show_dataset(path: str | Path, out: str | Path, n: int = 8, seed: int = 0) -
     columns = min(count, 4)
     rows = -(-count // columns)
     figure, axes = plt.subplots(
-        rows, 2 * columns, figsize=(2 * columns * 1.6, rows * 2.1), squeeze=False
+        rows, 2 * columns, figsize=(2 * columns * 1.6, rows * 2.5), squeeze=False
     )
     for ax in axes.flat:
         ax.axis("off")
