@@ -59,6 +59,7 @@ def main() -> None:
     parser.add_argument("--sizes", type=int, nargs="+", default=[64, 224])
     parser.add_argument("--pairs", type=int, nargs="+", default=[800, 240], help="per size")
     args = parser.parse_args()
+    load_before = os.getloadavg()[0]
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["VSBENCH_HOME"] = str(Path(tmp) / "home")
@@ -68,7 +69,7 @@ def main() -> None:
             one = generate_pairs_per_s(size, pairs, shard, 1, Path(tmp))
             two = generate_pairs_per_s(size, pairs, shard, 2, Path(tmp))
             rows.append((size, pairs, raw, one, two))
-    print(f"CPU cores: {os.cpu_count()}, load average before: {os.getloadavg()[0]:.2f}")
+    print(f"CPU cores: {os.cpu_count()}, load average before: {load_before:.2f}")
     header = (
         "| size | pairs | raw renders/s | 1 worker pairs/s | 2 workers pairs/s "
         "| 1w / (raw/2) (>= 0.80) | 2w / 1w (>= 1.70) |"

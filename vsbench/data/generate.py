@@ -202,8 +202,9 @@ def _init_worker(queue: Any) -> None:
 
 
 def _scene_for(spec: DatasetSpec) -> Scene:
-    """One scene (and so one renderer) per process and per dataset settings, reused."""
-    key = spec.key
+    """One scene (and so one renderer) per process and per scene settings, reused from shard
+    to shard; the seed does not matter, since every pair re-randomizes the scene."""
+    key = (spec.scene, spec.scene_version, spec.size, spec.randomization)
     if _worker_scene.get("key") != key:
         if "scene" in _worker_scene:
             _worker_scene["scene"].close()
