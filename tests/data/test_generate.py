@@ -161,3 +161,16 @@ def test_bad_settings(settings: dict[str, object], message: str) -> None:
         make_spec(**arguments)  # type: ignore[arg-type]
     assert message in str(info.value)
     assert "\n" not in str(info.value)
+
+
+def test_a_shard_finished_by_another_writer_is_kept(tmp_path: Path) -> None:
+    arrays = {
+        "images": np.zeros((1, 2, 4, 4, 3), np.uint8),
+        "labels": np.zeros((1, 6), np.float32),
+        "domains": np.zeros(1, np.uint8),
+        "poses": np.tile(np.eye(4), (1, 2, 1, 1)),
+    }
+    first = fmt.write_shard(tmp_path / "shard-00000", **arrays)
+    again = fmt.write_shard(tmp_path / "shard-00000", **arrays)
+    assert first == again
+    assert [p.name for p in tmp_path.iterdir()] == ["shard-00000"]

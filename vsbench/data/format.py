@@ -91,7 +91,15 @@ def write_shard(
         for name, (array, _, _) in expected.items():
             _save_npy(temp / f"{name}.npy", array)
         record = shard_record(temp, n)
-        os.replace(temp, folder)
+        try:
+            os.replace(temp, folder)
+        except OSError:
+            if not (folder / "images.npy").exists():
+                raise
+            # Another writer (a worker left over from a killed run) finished this shard
+            # first; generation is deterministic, so its files are these very bytes.
+            shutil.rmtree(temp, ignore_errors=True)
+            return shard_record(folder, n)
     except BaseException:
         shutil.rmtree(temp, ignore_errors=True)
         raise

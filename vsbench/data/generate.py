@@ -199,6 +199,18 @@ def _init_worker(queue: Any) -> None:
     # Parallelism comes from the processes; a software GL rasterizer (Mesa llvmpipe) that also
     # starts a thread per core in each of them only oversubscribes the CPUs.
     os.environ.setdefault("LP_NUM_THREADS", "1")
+    _die_with_parent()
+
+
+def _die_with_parent() -> None:
+    """Ask Linux to stop this worker when the generating process is killed."""
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(Exception):
+            import ctypes
+            import signal
+
+            PR_SET_PDEATHSIG = 1
+            ctypes.CDLL("libc.so.6").prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
 
 
 def _scene_for(spec: DatasetSpec) -> Scene:
