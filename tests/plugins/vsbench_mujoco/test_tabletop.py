@@ -195,3 +195,21 @@ def test_shadows_off_by_default_and_fovy_jitter() -> None:
         fovys.append(jittered.current_fovy)
     jittered.close()
     assert len(set(fovys)) == 5 and all(86 <= f <= 94 for f in fovys)
+
+
+def test_rendering_then_training_in_one_process_does_not_crash():
+    """Mesa's llvmpipe and triton's LLVM crash a process that loads them in that order."""
+    import subprocess
+    import sys
+
+    code = (
+        "from vsbench import plugins\n"
+        "scene = plugins.get('scene', 'tabletop').obj(seed=0, size=32)\n"
+        "scene.render(scene.nominal_pose()[None])\n"
+        "scene.close()\n"
+        "import pytorch_lightning\n"
+        "print('ok')\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip().endswith("ok")
