@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import torch
 
 from vsbench.geometry import theta_u_to_matrix_torch
@@ -50,6 +51,6 @@ def pose_metrics(prediction: Any, label: Any, beta: float = BETA) -> dict[str, f
 
 def constant_predictor_metrics(train_mean: Any, label: Any, beta: float = BETA) -> dict[str, float]:
     """The metrics of always predicting ``train_mean`` (the training set's mean label)."""
-    label = torch.as_tensor(label).float()
+    label = torch.tensor(np.asarray(label), dtype=torch.float32)  # a copy: labels may be mmapped
     prediction = torch.as_tensor(train_mean).float().view(1, 6).expand_as(label)
     return pose_metrics(prediction, label, beta)

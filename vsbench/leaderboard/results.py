@@ -64,4 +64,5 @@ def load_results(folder: Path) -> list[CellResult]:
     """Every cell result in a folder (one ``<cell>.json`` each), sorted by cell id."""
     if not folder.is_dir():
         raise UsageError(f"no results folder {folder} (run the suite first: vsbench suite run ...)")
-    return sorted((read_result(p) for p in folder.glob("*.json")), key=lambda r: r.cell)
+    files = [p for p in folder.glob("*.json") if p.name != "suite.json"]
+    return sorted((read_result(p) for p in files), key=lambda r: r.cell)

@@ -40,7 +40,7 @@ def run_constant(prepared: PreparedCell, stage: Stage) -> Outcome:
     stage("evaluate")
     mean = np.asarray(load_dataset(prepared.datasets["train"]).labels, dtype=np.float64).mean(0)
     test = load_dataset(prepared.datasets["test"])
-    scores = constant_predictor_metrics(mean, np.array(test.labels))  # a writable copy
+    scores = constant_predictor_metrics(mean, test.labels)
     metrics = _offline_metrics(scores)
     metrics["params"] = MetricValue(value=0.0)
     return metrics, {"weights": "none: the training set's mean label", "label_mean": mean.tolist()}

@@ -1,0 +1,212 @@
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from vsbench.errors import UsageError
+from vsbench.leaderboard.results import read_result
+from vsbench.suites.runner import run_suite
+
+# The cnn_design machinery cut to the bone: the constant baseline and one tiny training run.
+TINY = """
+include: {smoke}
+name: tiny
+cells:
+  - {{id: constant, task: constant}}
+  - {{id: ours_resnet18, encoder: ours_resnet18, params: {{epochs: 1, finetune_epochs: 0}}}}
+matrix: null
+"""
+
+
+@pytest.fixture(scope="module")
+def home(tmp_path_factory) -> Path:
+    """One vsbench home for the module, so the smoke datasets are rendered once."""
+    return tmp_path_factory.mktemp("home")
+
+
+@pytest.fixture
+def env(home, monkeypatch) -> dict[str, str]:
+    monkeypatch.setenv("VSBENCH_HOME", str(home))
+    return {**os.environ, "VSBENCH_HOME": str(home)}
+
+
+def write_suite(folder: Path, text: str, name: str = "tiny") -> Path:
+    smoke = Path(__file__).parents[2] / "suites" / "smoke.yaml"
+    path = folder / f"{name}.yaml"
+    path.write_text(text.format(smoke=smoke))
+    return path
+
+
+def vsbench(*args: str, env: dict[str, str]) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "vsbench.cli", *args], capture_output=True, text=True, env=env
+    )
+
+
+def test_suite_runs_then_reuses_every_cell(env, tmp_path):
+    suite = write_suite(tmp_path, TINY)
+    first = run_suite(str(suite), "smoke")
+    assert [r.cell for r in first.results] == ["constant", "ours_resnet18"]
+    assert all(r.status == "ok" for r in first.results)
+    assert first.reused == []
+    trained = first.results[1]
+    assert trained.metrics["rl"].value > 0 and trained.metrics["params"].value > 1e7
+    assert trained.provenance["precision"] in {"bf16-mixed", "32-true"}
+    assert trained.versions["vsbench"] and trained.hardware["cpu_count"]
+    assert trained.config["profile"]["training"]["epochs"] == 4  # params override, not profile
+    assert trained.config["cell"]["params"] == {"epochs": 1, "finetune_epochs": 0}
+    for result in first.results:
+        stored = read_result(first.results_folder / f"{result.cell}.json")
+        assert stored == result
+    again = run_suite(str(suite), "smoke")
+    assert again.reused == ["constant", "ours_resnet18"]
+    assert [r.model_dump() for r in again.results] == [r.model_dump() for r in first.results]
+
+
+def test_failing_cell_is_recorded_and_the_rest_go_on(env, tmp_path):
+    text = TINY.replace(
+        "params: {{epochs: 1, finetune_epochs: 0}}", "params: {{epochs: 0}}"
+    ).replace("name: tiny", "name: failing")
+    suite = write_suite(tmp_path, text, "failing")
+    done = vsbench("suite", "run", str(suite), "--profile", "smoke", env=env)
+    assert done.returncode == 1
+    assert "failed: ours_resnet18: UsageError: epochs must be >= 1" in done.stderr
+    folder = Path(env["VSBENCH_HOME"]) / "results" / "failing" / "smoke"
+    assert read_result(folder / "constant.json").status == "ok"
+    failed = read_result(folder / "ours_resnet18.json")
+    assert failed.status == "failed" and "epochs must be >= 1" in failed.error
+    # A failed cell is not cached: the next run tries it again.
+    rerun = vsbench("suite", "run", str(suite), "--profile", "smoke", env=env)
+    assert rerun.returncode == 1 and "1 ran, 1 cached" in rerun.stdout
+
+
+def test_killed_run_keeps_finished_cells_and_resumes(env, tmp_path):
+    text = TINY.replace("name: tiny", "name: killed").replace(
+        "epochs: 1, finetune_epochs: 0", "epochs: 30, finetune_epochs: 0"
+    )
+    suite = write_suite(tmp_path, text, "killed")
+    folder = Path(env["VSBENCH_HOME"]) / "results" / "killed" / "smoke"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "vsbench.cli", "suite", "run", str(suite), "--profile", "smoke"],
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    deadline = time.monotonic() + 120
+    while not (folder / "constant.json").exists() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(2)  # well inside the long training of the second cell
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    assert read_result(folder / "constant.json").status == "ok"
+    assert not (folder / "ours_resnet18.json").exists()
+    assert not list(folder.glob(".*.tmp"))
+    resumed = run_suite(str(suite).replace("killed.yaml", "killed.yaml"), "smoke")
+    assert resumed.reused == ["constant"]
+    assert [r.status for r in resumed.results] == ["ok", "ok"]
+
+
+def test_jobs_run_cells_in_processes(env, tmp_path):
+    suite = write_suite(tmp_path, TINY.replace("name: tiny", "name: parallel"), "parallel")
+    outcome = run_suite(str(suite), "smoke", jobs=2)
+    assert [r.status for r in outcome.results] == ["ok", "ok"]
+
+
+def test_ray_executor_runs_the_suite_on_a_local_ray(env, tmp_path):
+    pytest.importorskip("ray")
+    suite = write_suite(tmp_path, TINY.replace("name: tiny", "name: on_ray"), "on_ray")
+    outcome = run_suite(str(suite), "smoke", executor_name="ray")
+    assert [r.status for r in outcome.results] == ["ok", "ok"]
+    assert outcome.reused == []
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["suite", "run", "cnn_desing"], "unknown suite 'cnn_desing'; did you mean cnn_design?"),
+        (["suite", "run", "smoke", "--profile", "huge"], "unknown profile 'huge'"),
+        (["suite", "run", "smoke", "--executor", "slurm"], "unknown executor 'slurm'"),
+        (["suite", "run", "missing.yaml"], "suite file not found: missing.yaml"),
+    ],
+)
+def test_bad_input_exits_2_in_one_line(env, args, expected):
+    done = vsbench(*args, env=env)
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.strip().count("\n") == 0
+    assert expected in done.stderr
+
+
+def test_unknown_names_are_all_reported_before_anything_runs(env, tmp_path):
+    text = TINY.replace("encoder: ours_resnet18", "encoder: ours_resnet81").replace(
+        "{{id: constant, task: constant}}", "{{id: constant, task: konstant}}"
+    )
+    suite = write_suite(tmp_path, text.replace("name: tiny", "name: typos"), "typos")
+    with pytest.raises(UsageError) as error:
+        run_suite(str(suite), "smoke")
+    message = str(error.value)
+    assert "cell constant: unknown task 'konstant'" in message
+    assert (
+        "cell ours_resnet18: unknown encoder 'ours_resnet81'; did you mean ours_resnet18" in message
+    )
+    assert not (Path(env["VSBENCH_HOME"]) / "results" / "typos").exists()
+
+
+def test_malformed_yaml_and_missing_field_exit_2(env, tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: [unclosed\n")
+    done = vsbench("suite", "run", str(bad), env=env)
+    assert done.returncode == 2 and "malformed YAML" in done.stderr
+    missing = tmp_path / "nameless.yaml"
+    missing.write_text(
+        "primary_metric: rl\ndatasets: {}\nmetrics: {rl: {label: RL}}\ncolumns: [rl]\n"
+    )
+    done = vsbench("suite", "run", str(missing), env=env)
+    assert done.returncode == 2 and "field name: Field required" in done.stderr
+
+
+def test_unwritable_output_exits_2(env, tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    done = vsbench(
+        "suite", "run", "smoke", "--profile", "smoke", "--results", str(blocker), env=env
+    )
+    assert done.returncode == 2
+    assert "cannot write the results folder" in done.stderr
+
+
+def test_suite_list_and_show(env):
+    listing = vsbench("suite", "list", env=env)
+    assert listing.returncode == 0
+    assert "cnn_design" in listing.stdout and "smoke" in listing.stdout
+    show = vsbench("suite", "show", "cnn_design", env=env)
+    assert "ours_resnet18_eq2" in show.stdout and "loss=auto" in show.stdout
+
+
+def test_leaderboard_publish_from_a_real_run(env, tmp_path):
+    suite = write_suite(tmp_path, TINY.replace("name: tiny", "name: published"), "published")
+    run_suite(str(suite), "smoke")
+    out = tmp_path / "boards"
+    done = vsbench(
+        "leaderboard", "publish", "published", "--profile", "smoke", "--out", str(out), env=env
+    )
+    assert done.returncode == 0, done.stderr
+    assert sorted(p.suffix for p in out.iterdir()) == sorted(
+        [".md", ".csv", ".json", ".tex", ".html", ".png"]
+    )
+    board = json.loads((out / "published.json").read_text())
+    assert [row["cell"] for row in board["rows"]] == ["constant", "ours_resnet18"]
+    assert board["rows"][1]["provenance"]["cache_key"]
+    shown = vsbench("leaderboard", "show", "published", "--profile", "smoke", env=env)
+    assert "ours_resnet18" in shown.stdout and "RL ↓" in shown.stdout
+    missing = vsbench("leaderboard", "show", "never_ran", env=env)
+    assert missing.returncode == 2 and "run it first" in missing.stderr
+    formats = vsbench(
+        "leaderboard", "publish", "published", "--profile", "smoke", "--formats", "md,docx", env=env
+    )
+    assert formats.returncode == 2 and "unknown format 'docx'" in formats.stderr
