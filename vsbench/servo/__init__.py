@@ -1,0 +1,1 @@
+"""Closed-loop servoing: the PBVS runner, episode metrics, traces and plots."""
