@@ -1,21 +1,146 @@
-"""The Method interface: a training recipe plus its run-time switching policy."""
+"""The Method interface: a training recipe plus its run-time switching policy.
+
+A method trains whatever models it needs (``fit``) into an artifact folder and, at servo time,
+turns that folder back into a ``Policy`` (``policy``). The servo runner steps B episodes in
+lock-step and calls ``Policy.estimate`` once per step with every active episode, so a policy
+runs one batched forward per model per step.
+
+An artifact folder holds ``method.json`` (which method wrote it and what it holds) beside the
+model checkpoints; ``read_artifact`` refuses a folder written by another method.
+"""
 
 from __future__ import annotations
 
+import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+
+from vsbench.errors import UsageError
+
+ARTIFACT_FILE = "method.json"
+
+# Mode codes in a policy's estimate; the active pose regressor's domain (as in datasets).
+NO_MODE = -1
+MODE_LSD = 0
+MODE_SSD = 1
+MODE_NAMES = {NO_MODE: "none", MODE_LSD: "lsd", MODE_SSD: "ssd"}
+
+
+@dataclass(frozen=True)
+class Observation:
+    """What a policy sees at one step, for the ``b`` active episodes of a batch.
+
+    ``current`` / ``reference``: ``(b, H, W, 3)`` uint8 images. ``episodes``: ``(b,)`` indices
+    of the episodes in the batch (stable while episodes drop out). ``photometric``: ``(b,)``
+    mean squared intensity difference of the two images (in [0, 1] units). ``step``: the step
+    number. ``truth``: ``(b, 6)`` the true label ``[c*t_c, θu]``; only an oracle may read it.
+    """
+
+    current: np.ndarray
+    reference: np.ndarray
+    episodes: np.ndarray
+    photometric: np.ndarray
+    step: int
+    truth: np.ndarray
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A policy's answer: ``pose`` ``(b, 6)`` float64 ``[c*t_c, θu]`` and ``mode`` ``(b,)``
+    int (``MODE_LSD``, ``MODE_SSD`` or ``NO_MODE`` for methods without modes)."""
+
+    pose: np.ndarray
+    mode: np.ndarray
+
+
+class Policy:
+    """The run-time half of a method: pose estimates (and the active mode) from image pairs.
+
+    ``start(references)`` begins a batch of episodes (one reference image each); a policy with
+    per-episode state (a latched switch, a cached bias) keeps it indexed by episode.
+    ``image_size`` is the side the policy's models were trained at (``None``: any).
+    """
+
+    image_size: int | None = None
+
+    def start(self, references: np.ndarray) -> None:
+        """Begin ``len(references)`` episodes."""
+
+    def estimate(self, observation: Observation) -> Estimate:
+        raise NotImplementedError(f"{type(self).__name__}.estimate")
+
+    def describe(self) -> dict[str, Any]:
+        """What a result records about the policy (JSON-ready)."""
+        return {}
 
 
 class Method:
     """Base class of methods; register subclasses through ``register_methods``.
 
-    ``fit`` trains whatever models the method needs and writes them under ``out``;
-    ``policy`` loads them back and returns an object whose ``estimate(current, reference)``
-    gives the pose estimate ``[c*t_c, θu]`` per pair and the active mode.
+    ``name`` is the registered name, written into every artifact so that a checkpoint of
+    another method is refused. ``datasets`` names the training sets ``fit`` needs (``lsd``,
+    ``ssd``); an empty tuple means the method trains nothing (the oracle).
     """
 
-    def fit(self, data: dict[str, Path], out: Path, **settings: Any) -> Path:
+    name = ""
+    datasets: tuple[str, ...] = ()
+
+    def fit(
+        self,
+        data: dict[str, Path],
+        out: Path,
+        *,
+        encoder: str = "ours_resnet18",
+        profile: Any = "quick",
+        seed: int = 0,
+        **settings: Any,
+    ) -> Path:
+        """Train into folder ``out`` from training sets ``data`` (keys from ``datasets``);
+        return ``out``. ``profile`` is a training profile name or object; ``settings``
+        override its fields."""
         raise NotImplementedError(f"{type(self).__name__}.fit")
 
-    def policy(self, artifact: Path | None) -> Any:
+    def policy(self, artifact: Path | None, **options: Any) -> Policy:
+        """The run-time policy from an artifact folder that ``fit`` wrote."""
         raise NotImplementedError(f"{type(self).__name__}.policy")
+
+    # ------------------------------------------------------------------ artifact helpers
+
+    def write_artifact(self, out: Path, contents: dict[str, Any]) -> Path:
+        """Write ``method.json`` into ``out`` (atomically) with this method's name."""
+        from vsbench.provenance import write_json_atomic
+
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(out / ARTIFACT_FILE, {"method": self.name, **contents})
+        return out
+
+    def read_artifact(self, artifact: Path | None) -> dict[str, Any]:
+        """The ``method.json`` of an artifact folder written by this method, else a one-line
+        UsageError naming what is wrong."""
+        if artifact is None:
+            raise UsageError(f"method {self.name} needs --checkpoint (a folder its fit wrote)")
+        artifact = Path(artifact)
+        path = artifact / ARTIFACT_FILE
+        if not path.is_file():
+            raise UsageError(
+                f"checkpoint {artifact} is not a {self.name} artifact (no {ARTIFACT_FILE} in it)"
+            )
+        try:
+            contents = json.loads(path.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise UsageError(f"checkpoint {path} is corrupted: {exc}") from None
+        written_by = contents.get("method") if isinstance(contents, dict) else None
+        if written_by != self.name:
+            raise UsageError(
+                f"checkpoint {artifact} was trained for method '{written_by}', not '{self.name}'"
+            )
+        return contents
+
+
+def weights_bytes(artifact: Path) -> int:
+    """Bytes of every saved weight file (``*.safetensors``) in an artifact folder."""
+    return sum(p.stat().st_size for p in Path(artifact).rglob("*.safetensors"))

@@ -1,0 +1,262 @@
+"""The switching methods of the paper, each a training recipe plus a run-time policy.
+
+Every ``fit`` writes its networks as run folders under the artifact folder (``lsd/``, ``ssd/``,
+``comb/``, ``classifier/``, ``joint/``) beside ``method.json``, which names the method and
+holds any calibrated setting. torch and the training stack load inside the methods only.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vsbench.errors import UsageError
+from vsbench.methods import MODE_SSD, Method, Observation
+from vsbench_methods.networks import Network
+from vsbench_methods.policies import ImplicitPolicy, SinglePolicy, SwitchPolicy
+
+DEFAULT_ENCODER = "ours_resnet18"
+
+
+def _need(method: str, data: dict[str, Path], roles: tuple[str, ...]) -> None:
+    missing = [role for role in roles if role not in data]
+    if missing:
+        raise UsageError(
+            f"method {method} trains on {', '.join(roles)} data; missing: {', '.join(missing)}"
+        )
+
+
+def _train_pose(encoder: str, data: Path, out: Path, profile: Any, seed: int, **settings: Any):
+    from vsbench.training.train import train
+
+    return train(encoder, data, out, profile=profile, seed=seed, progress=False, **settings)
+
+
+def combined(lsd: Path, ssd: Path) -> Path:
+    """LSD + SSD in one dataset, in the dataset cache (made once per pair of sources)."""
+    from vsbench.data import format as fmt
+    from vsbench.data.cache import content_key, datasets_dir
+    from vsbench.data.combine import combine_datasets
+
+    keys = [fmt.read_manifest(Path(p))["key"] for p in (lsd, ssd)]
+    return combine_datasets([lsd, ssd], datasets_dir() / f"combined-{content_key(keys)}")
+
+
+def _networks(artifact: Path, names: list[str], precision: str) -> dict[str, Network]:
+    return {name: Network(artifact / name, precision) for name in names}
+
+
+# --------------------------------------------------------------------------- methods
+
+
+class LsdOnly(Method):
+    """One CNN trained on LSD pairs (the paper's "LSD only")."""
+
+    name = "lsd_only"
+    datasets = ("lsd",)
+
+    def fit(self, data, out, *, encoder=DEFAULT_ENCODER, profile="quick", seed=0, **settings):
+        _need(self.name, data, self.datasets)
+        out = Path(out)
+        _train_pose(encoder, data["lsd"], out / "lsd", profile, seed, **settings)
+        return self.write_artifact(out, {"encoder": encoder, "networks": ["lsd"]})
+
+    def policy(self, artifact, *, calibrate_bias=False, precision="32-true"):
+        self.read_artifact(artifact)
+        nets = _networks(Path(artifact), ["lsd"], precision)
+        nets["lsd"].require("pose", "pose regressor")
+        return SinglePolicy(nets, calibrate_bias)
+
+
+class Comb(Method):
+    """One CNN trained on LSD and SSD pairs together (the paper's "Comb")."""
+
+    name = "comb"
+    datasets = ("lsd", "ssd")
+
+    def fit(self, data, out, *, encoder=DEFAULT_ENCODER, profile="quick", seed=0, **settings):
+        _need(self.name, data, self.datasets)
+        out = Path(out)
+        both = combined(data["lsd"], data["ssd"])
+        _train_pose(encoder, both, out / "comb", profile, seed, **settings)
+        return self.write_artifact(out, {"encoder": encoder, "networks": ["comb"]})
+
+    def policy(self, artifact, *, calibrate_bias=False, precision="32-true"):
+        self.read_artifact(artifact)
+        nets = _networks(Path(artifact), ["comb"], precision)
+        nets["comb"].require("pose", "pose regressor")
+        return SinglePolicy(nets, calibrate_bias)
+
+
+def calibrate_threshold(lsd: Path, ssd: Path, max_pairs: int = 4000) -> dict[str, float]:
+    """The photometric-error threshold that best separates SSD from LSD training pairs.
+
+    For up to ``max_pairs`` pairs of each training set, the photometric error of (I, I*) is
+    computed; the threshold maximizes the balanced accuracy of "error below the threshold ⇔
+    an SSD pair". Returns the threshold, that accuracy and the two sets' median errors.
+    """
+    from vsbench.data.dataset import load_dataset
+    from vsbench.servo.metrics import photometric_error
+
+    def errors(path: Path) -> np.ndarray:
+        ds = load_dataset(path)
+        picks = np.linspace(0, len(ds) - 1, min(len(ds), max_pairs)).round().astype(int)
+        pairs = np.stack([ds.pair(int(i)) for i in np.unique(picks)])
+        return photometric_error(pairs[:, 0], pairs[:, 1])
+
+    small, large = errors(ssd), errors(lsd)
+    candidates = np.unique(np.concatenate([small, large]))
+    cuts = np.concatenate([candidates, [candidates[-1] * 1.0001 + 1e-12]])
+    # Balanced accuracy of "SSD ⇔ error < cut" for every cut, from sorted counts.
+    below_small = np.searchsorted(np.sort(small), cuts, side="left") / len(small)
+    below_large = np.searchsorted(np.sort(large), cuts, side="left") / len(large)
+    accuracy = 0.5 * (below_small + (1.0 - below_large))
+    best = int(np.argmax(accuracy))
+    return {
+        "threshold": float(cuts[best]),
+        "balanced_accuracy": float(accuracy[best]),
+        "median_ssd": float(np.median(small)),
+        "median_lsd": float(np.median(large)),
+    }
+
+
+class VanillaSwitch(Method):
+    """Two CNNs (LSD, SSD); switches to the SSD one once the photometric error falls below a
+    threshold calibrated on the training pairs (the paper's "Vanilla-switch").
+
+    ``fit`` calibrates the threshold with ``calibrate_threshold`` and stores it in
+    ``method.json``; ``policy(threshold=...)`` overrides it. The switch latches by default.
+    """
+
+    name = "vanilla_switch"
+    datasets = ("lsd", "ssd")
+
+    def fit(self, data, out, *, encoder=DEFAULT_ENCODER, profile="quick", seed=0, **settings):
+        _need(self.name, data, self.datasets)
+        out = Path(out)
+        _train_pose(encoder, data["lsd"], out / "lsd", profile, seed, **settings)
+        _train_pose(encoder, data["ssd"], out / "ssd", profile, seed + 1, **settings)
+        calibration = calibrate_threshold(data["lsd"], data["ssd"])
+        return self.write_artifact(
+            out, {"encoder": encoder, "networks": ["lsd", "ssd"], "calibration": calibration}
+        )
+
+    def policy(
+        self, artifact, *, threshold=None, latch=True, calibrate_bias=False, precision="32-true"
+    ):
+        contents = self.read_artifact(artifact)
+        if threshold is None:
+            threshold = contents.get("calibration", {}).get("threshold")
+        if not isinstance(threshold, (int, float)) or not threshold > 0:
+            raise UsageError(
+                f"vanilla_switch threshold must be a positive number, got {threshold!r}"
+            )
+        nets = _networks(Path(artifact), ["lsd", "ssd"], precision)
+        for net in nets.values():
+            net.require("pose", "pose regressor")
+
+        def decide(observation: Observation) -> np.ndarray:
+            return observation.photometric < threshold
+
+        return SwitchPolicy(nets, decide, bool(latch), calibrate_bias, threshold=float(threshold))
+
+
+class CnnSwitch(Method):
+    """Three CNNs: an LSD/SSD classifier picks the LSD or the SSD regressor at every step
+    (the paper's "CNN-switch")."""
+
+    name = "cnn_switch"
+    datasets = ("lsd", "ssd")
+
+    def fit(
+        self,
+        data,
+        out,
+        *,
+        encoder=DEFAULT_ENCODER,
+        profile="quick",
+        seed=0,
+        classifier_weight=1.0,
+        **settings,
+    ):
+        from vsbench_methods.joint import train_joint
+
+        _need(self.name, data, self.datasets)
+        out = Path(out)
+        _train_pose(encoder, data["lsd"], out / "lsd", profile, seed, **settings)
+        _train_pose(encoder, data["ssd"], out / "ssd", profile, seed + 1, **settings)
+        train_joint(
+            encoder,
+            combined(data["lsd"], data["ssd"]),
+            out / "classifier",
+            with_pose=False,
+            classifier_weight=classifier_weight,
+            profile=profile,
+            seed=seed + 2,
+            **settings,
+        )
+        return self.write_artifact(
+            out, {"encoder": encoder, "networks": ["lsd", "ssd", "classifier"]}
+        )
+
+    def policy(self, artifact, *, latch=False, calibrate_bias=False, precision="32-true"):
+        self.read_artifact(artifact)
+        nets = _networks(Path(artifact), ["lsd", "ssd", "classifier"], precision)
+        nets["lsd"].require("pose", "LSD regressor")
+        nets["ssd"].require("pose", "SSD regressor")
+        classifier = nets.pop("classifier")
+        classifier.require("mode", "classifier")
+
+        def decide(observation: Observation) -> np.ndarray:
+            logits = classifier.outputs(observation.current, observation.reference)["mode"]
+            return logits.argmax(axis=1) == MODE_SSD
+
+        policy = SwitchPolicy(
+            nets, decide, bool(latch), calibrate_bias, classifier=str(classifier.run)
+        )
+        return policy
+
+
+class ImplicitSwitch(Method):
+    """One CNN on LSD + SSD with an auxiliary 2-way domain head trained jointly; no explicit
+    switch at run time (the paper's "Implicit-switch"). The head's answer is the mode trace."""
+
+    name = "implicit_switch"
+    datasets = ("lsd", "ssd")
+
+    def fit(
+        self,
+        data,
+        out,
+        *,
+        encoder=DEFAULT_ENCODER,
+        profile="quick",
+        seed=0,
+        classifier_weight=0.1,
+        **settings,
+    ):
+        from vsbench_methods.joint import train_joint
+
+        _need(self.name, data, self.datasets)
+        out = Path(out)
+        train_joint(
+            encoder,
+            combined(data["lsd"], data["ssd"]),
+            out / "joint",
+            with_pose=True,
+            classifier_weight=classifier_weight,
+            profile=profile,
+            seed=seed,
+            **settings,
+        )
+        return self.write_artifact(out, {"encoder": encoder, "networks": ["joint"]})
+
+    def policy(self, artifact, *, calibrate_bias=False, precision="32-true"):
+        self.read_artifact(artifact)
+        nets = _networks(Path(artifact), ["joint"], precision)
+        nets["joint"].require("pose", "pose head")
+        nets["joint"].require("mode", "auxiliary domain head")
+
+        return ImplicitPolicy(nets, calibrate_bias)

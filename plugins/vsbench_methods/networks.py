@@ -1,0 +1,103 @@
+"""Run-time parts shared by the learned methods: a loaded network and the CNN policy base."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vsbench.errors import UsageError
+from vsbench.methods import Estimate, Observation, Policy
+
+
+class Network:
+    """A trained model loaded from a run folder, run on uint8 image batches.
+
+    ``outputs(current, reference)`` returns every head's output as float64 numpy arrays.
+    """
+
+    def __init__(self, run: Path, precision: str = "32-true") -> None:
+        import torch
+
+        from vsbench.models.checkpoint import load_checkpoint
+        from vsbench.training.precision import resolve_precision
+
+        self.run = Path(run)
+        if not (self.run / "best.json").is_file():
+            raise UsageError(f"checkpoint {self.run} holds no trained model (no best.json)")
+        self.model, self.meta = load_checkpoint(self.run)
+        self.model = self.model.to(memory_format=torch.channels_last).eval()
+        self.precision = resolve_precision(precision, "cpu")
+        self.image_size = self.meta.get("image_size")
+        self.heads = set(self.meta["heads"])
+
+    def require(self, head: str, role: str) -> None:
+        if head not in self.heads:
+            raise UsageError(
+                f"checkpoint {self.run} has heads {sorted(self.heads)}; the {role} needs '{head}'"
+            )
+
+    def outputs(self, current: np.ndarray, reference: np.ndarray) -> dict[str, np.ndarray]:
+        import contextlib
+
+        import torch
+
+        from vsbench.models.modules import images_to_input
+
+        cast = (
+            torch.autocast("cpu", dtype=torch.bfloat16)
+            if self.precision == "bf16-mixed"
+            else contextlib.nullcontext()
+        )
+        with torch.inference_mode(), cast:
+            result = self.model(
+                images_to_input(torch.from_numpy(np.ascontiguousarray(current))),
+                images_to_input(torch.from_numpy(np.ascontiguousarray(reference))),
+            )
+        return {name: value.float().numpy().astype(np.float64) for name, value in result.items()}
+
+
+class CnnPolicy(Policy):
+    """A policy over named pose networks, with optional bias calibration.
+
+    With ``calibrate_bias``, each network's prediction on the pair (I*, I*) of an episode (the
+    goal itself, whose true pose is zero) is subtracted from its predictions in that episode.
+    """
+
+    def __init__(
+        self, networks: dict[str, Network], calibrate_bias: bool = False, **described: Any
+    ) -> None:
+        sizes = {net.image_size for net in networks.values()}
+        if len(sizes) > 1:
+            raise UsageError(f"the method's networks were trained at different sizes {sizes}")
+        self.networks = networks
+        self.image_size = sizes.pop() if sizes else None
+        self.calibrate_bias = bool(calibrate_bias)
+        self.bias: dict[str, np.ndarray] = {}
+        self._described = described
+
+    def start(self, references: np.ndarray) -> None:
+        self.bias = {}
+        if self.calibrate_bias:
+            for name, net in self.networks.items():
+                if "pose" in net.heads:
+                    self.bias[name] = net.outputs(references, references)["pose"]
+
+    def pose(self, name: str, observation: Observation, rows: np.ndarray) -> np.ndarray:
+        """Pose estimates of network ``name`` for the active episodes at ``rows``."""
+        pose = self.networks[name].outputs(observation.current[rows], observation.reference[rows])
+        pose = pose["pose"]
+        if name in self.bias:
+            pose = pose - self.bias[name][observation.episodes[rows]]
+        return pose
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "networks": {name: str(net.run) for name, net in self.networks.items()},
+            "calibrate_bias": self.calibrate_bias,
+            **self._described,
+        }
+
+    def estimate(self, observation: Observation) -> Estimate:
+        raise NotImplementedError(f"{type(self).__name__}.estimate")

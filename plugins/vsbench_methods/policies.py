@@ -1,0 +1,65 @@
+"""The run-time policies of the learned methods: one network, a switch, or a joint network."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from vsbench.methods import MODE_LSD, MODE_SSD, NO_MODE, Estimate, Observation
+from vsbench_methods.networks import CnnPolicy, Network
+
+
+class SinglePolicy(CnnPolicy):
+    """One pose network in charge throughout (lsd_only, comb); no modes."""
+
+    def estimate(self, observation: Observation) -> Estimate:
+        rows = np.arange(len(observation.episodes))
+        name = next(iter(self.networks))
+        return Estimate(self.pose(name, observation, rows), np.full(len(rows), NO_MODE))
+
+
+class SwitchPolicy(CnnPolicy):
+    """Networks ``lsd`` and ``ssd``; ``decide(observation)`` says per active episode whether
+    the SSD one is in charge. With ``latch`` an episode that switched to SSD stays there."""
+
+    def __init__(
+        self,
+        networks: dict[str, Network],
+        decide: Callable[[Observation], np.ndarray],
+        latch: bool,
+        calibrate_bias: bool = False,
+        **described: Any,
+    ) -> None:
+        super().__init__(networks, calibrate_bias, latch=latch, **described)
+        self.decide = decide
+        self.latch = latch
+        self.switched = np.zeros(0, dtype=bool)
+
+    def start(self, references: np.ndarray) -> None:
+        super().start(references)
+        self.switched = np.zeros(len(references), dtype=bool)
+
+    def estimate(self, observation: Observation) -> Estimate:
+        use_ssd = np.asarray(self.decide(observation), dtype=bool)
+        if self.latch:
+            use_ssd = use_ssd | self.switched[observation.episodes]
+            self.switched[observation.episodes] = use_ssd
+        pose = np.empty((len(use_ssd), 6))
+        for name, rows in (("lsd", np.nonzero(~use_ssd)[0]), ("ssd", np.nonzero(use_ssd)[0])):
+            if rows.size:
+                pose[rows] = self.pose(name, observation, rows)
+        return Estimate(pose, np.where(use_ssd, MODE_SSD, MODE_LSD))
+
+
+class ImplicitPolicy(CnnPolicy):
+    """One network ``joint`` with a pose head and a domain head: the pose head acts, the
+    domain head's answer is only reported as the mode."""
+
+    def estimate(self, observation: Observation) -> Estimate:
+        out = self.networks["joint"].outputs(observation.current, observation.reference)
+        pose = out["pose"]
+        if "joint" in self.bias:
+            pose = pose - self.bias["joint"][observation.episodes]
+        return Estimate(pose, out["mode"].argmax(axis=1))

@@ -1,0 +1,167 @@
+"""The ``vsbench servo`` command: closed-loop episodes with a method, summarized."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from vsbench.errors import UsageError
+
+
+def _positive_int(flag: str):  # type: ignore[no-untyped-def]
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            value = 0
+        if value <= 0:
+            raise argparse.ArgumentTypeError(f"{flag} must be a positive integer, got '{text}'")
+        return value
+
+    return parse
+
+
+def scenario_from(text: str, overrides: list[str] | None) -> Any:
+    """A preset name, or comma-separated ``AXIS=MIN:MAX`` ranges (unnamed axes 0); ``--range``
+    options replace components of either."""
+    from vsbench.scenes import parse_range, preset_ranges, resolve_ranges
+
+    if "=" in text:
+        base = resolve_ranges(dict(parse_range(part) for part in text.split(",") if part.strip()))
+        name = "custom"
+    else:
+        base, name = preset_ranges(text), text
+    if overrides:
+        base = base.with_ranges(dict(parse_range(part) for part in overrides))
+        name = "custom"
+    return (name, base)
+
+
+def parse_options(pairs: list[str] | None) -> dict[str, Any]:
+    """``KEY=VALUE`` method options; a VALUE that reads as JSON (numbers, true) is decoded."""
+    options: dict[str, Any] = {}
+    for pair in pairs or []:
+        key, sep, value = pair.partition("=")
+        if not sep or not key.strip():
+            raise UsageError(f"--option '{pair}': write KEY=VALUE, e.g. noise_t=0.01")
+        try:
+            options[key.strip()] = json.loads(value)
+        except json.JSONDecodeError:
+            options[key.strip()] = value
+    return options
+
+
+def cmd_servo(args: argparse.Namespace) -> int:
+    from vsbench.servo.control import ServoSettings
+    from vsbench.servo.plots import plot_run
+    from vsbench.servo.runner import servo
+
+    settings = ServoSettings(
+        gain=args.gain,
+        dt=args.dt,
+        steps=args.steps,
+        max_linear=args.max_linear,
+        max_angular=args.max_angular,
+        converge_pe=args.converge_pe,
+        converge_re=math.radians(args.converge_re_deg),
+        stop_at_convergence=args.stop_at_convergence,
+    )
+    name, ranges = scenario_from(args.scenario, args.range)
+    run = servo(
+        scene=args.scene,
+        method=args.method,
+        checkpoint=args.checkpoint,
+        scenario=name if name != "custom" else ranges,
+        episodes=args.episodes,
+        settings=settings,
+        size=args.size,
+        seed=args.seed,
+        options=parse_options(args.option),
+    )
+    if args.out:
+        from vsbench.provenance import write_json_atomic
+
+        write_json_atomic(Path(args.out), run.to_dict(traces=True))
+    if args.plots:
+        plot_run(run.episodes, args.plots, title=f"{args.method} {name}", limit=args.plot_limit)
+    if args.json:
+        print(json.dumps(run.to_dict(traces=False), indent=2, default=str))
+        return 0
+    _print_summary(run, name)
+    return 0
+
+
+def _print_summary(run: Any, scenario: str) -> None:
+    s = run.summary()
+
+    def stat(key: str, unit: str) -> str:
+        v = s[key]
+        return f"{v['mean']:.4g} ± {v['std']:.4g} {unit} (median {v['median']:.4g})"
+
+    lines = [
+        f"method {run.method}, scenario {scenario}, {s['n']} episodes × "
+        f"{run.settings.steps} steps, λ {run.settings.gain:g}, dt {run.settings.dt:g}",
+        f"  start PE  {stat('start_pe', 'm')}",
+        f"  final PE  {stat('final_pe', 'm')}",
+        f"  start RE  {stat('start_re', 'rad')}",
+        f"  final RE  {stat('final_re', 'rad')}",
+        f"  converged {s['convergence_rate']:.0%}, diverged {s['divergence_rate']:.0%}, "
+        f"ended closer {s['closer_rate']:.0%}",
+        f"  {run.steps_per_s:.1f} episode-steps/s, {run.wall_s:.1f} s",
+    ]
+    sys.stdout.write("\n".join(lines) + "\n")
+
+
+def add_commands(subparsers: Any) -> None:
+    """Add the ``servo`` command to the top-level ``vsbench`` parser."""
+    from vsbench.scenes import PRESETS
+
+    servo = subparsers.add_parser(
+        "servo",
+        help="run closed-loop PBVS episodes with a method",
+        description="Servo a camera from offsets drawn from a scenario to the reference pose, "
+        "acting on a method's pose estimates; print final errors and convergence.",
+    )
+    servo.add_argument("--scene", default="tabletop", help="scene name (default tabletop)")
+    servo.add_argument("--method", required=True, help="method name, e.g. oracle, lsd_only")
+    servo.add_argument(
+        "--checkpoint", metavar="RUN", help="the artifact folder the method's fit wrote"
+    )
+    servo.add_argument(
+        "--scenario",
+        default="proximal",
+        help=f"start offsets: a preset ({', '.join(PRESETS)}) or AXIS=MIN:MAX,... "
+        "(default proximal)",
+    )
+    servo.add_argument(
+        "--range", action="append", metavar="AXIS=MIN:MAX", help="override one scenario limit"
+    )
+    servo.add_argument("--episodes", type=_positive_int("--episodes"), default=100)
+    servo.add_argument("--steps", type=_positive_int("--steps"), default=200)
+    servo.add_argument("--size", type=_positive_int("--size"), help="image side (the method's)")
+    servo.add_argument("--gain", type=float, default=1.0, help="λ in 1/s (default 1)")
+    servo.add_argument("--dt", type=float, default=0.1, help="time step in s (default 0.1)")
+    servo.add_argument("--max-linear", type=float, help="cap on ‖v‖ in m/s")
+    servo.add_argument("--max-angular", type=float, help="cap on ‖ω‖ in rad/s")
+    servo.add_argument(
+        "--converge-pe", type=float, default=0.01, help="converged below this PE (m; 0.01)"
+    )
+    servo.add_argument(
+        "--converge-re-deg", type=float, default=1.0, help="converged below this RE (degrees; 1)"
+    )
+    servo.add_argument(
+        "--stop-at-convergence", action="store_true", help="drop converged episodes early"
+    )
+    servo.add_argument("--seed", type=int, default=0, help="seed of offsets and scenes (0)")
+    servo.add_argument(
+        "--option", action="append", metavar="KEY=VALUE", help="a method option, e.g. noise_t=0.01"
+    )
+    servo.add_argument("--plots", metavar="DIR", help="write episode figures (PNG) here")
+    servo.add_argument("--plot-limit", type=_positive_int("--plot-limit"), default=4)
+    servo.add_argument("--out", metavar="FILE", help="write the full run with traces (JSON)")
+    servo.add_argument("--json", action="store_true", help="machine-readable output")
+    servo.set_defaults(handler=cmd_servo)

@@ -1,0 +1,240 @@
+"""The batched servo runner: B episodes in lock-step, one policy call per step.
+
+Episode ``e`` of a run with ``seed`` starts at offset ``e`` of
+``sample_offsets(scenario, B, default_rng(SeedSequence([seed, 3])))`` from the scene's nominal
+reference pose, in a scene randomized with ``SeedSequence([seed, 2, e])``. Datasets draw from
+streams 0 (offsets) and 1 (scenes), so a servo run never repeats the offsets or scenes of a
+dataset with the same seed. Every step
+renders the active episodes' current images, asks the policy for pose estimates once for all of
+them, applies the PBVS law and integrates the camera. Episodes that diverge (a non-finite
+estimate, or the camera far from the goal) or, when asked, converge drop out; the rest go on.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vsbench.errors import UsageError
+from vsbench.geometry import relative_pose_label
+from vsbench.methods import Observation, Policy
+from vsbench.scenes import OffsetRanges, Scene, offset_pose, resolve_ranges, sample_offsets
+from vsbench.servo.control import ServoSettings, control_step
+from vsbench.servo.metrics import Episode, photometric_error, summarize
+
+Scenario = str | OffsetRanges | Mapping[str, tuple[float, float]]
+Progress = Callable[[int, int], None]  # (step done, active episodes)
+
+
+@dataclass
+class ServoRun:
+    """The outcome of a servo run: its episodes, settings and what it ran on."""
+
+    method: str
+    scenario: dict[str, list[float]]
+    scenario_name: str
+    seed: int
+    settings: ServoSettings
+    episodes: list[Episode]
+    policy: dict[str, Any] = field(default_factory=dict)
+    scene: dict[str, Any] = field(default_factory=dict)
+    wall_s: float = 0.0
+    steps_per_s: float = 0.0
+
+    def summary(self) -> dict[str, Any]:
+        return summarize(self.episodes)
+
+    def to_dict(self, traces: bool = True) -> dict[str, Any]:
+        return {
+            "method": self.method,
+            "scenario": self.scenario_name,
+            "ranges": self.scenario,
+            "seed": self.seed,
+            "settings": self.settings.to_dict(),
+            "policy": self.policy,
+            "scene": self.scene,
+            "wall_s": self.wall_s,
+            "steps_per_s": self.steps_per_s,
+            "summary": self.summary(),
+            "episodes": [e.to_dict(traces) for e in self.episodes],
+        }
+
+
+def episode_scene_seed(seed: int, index: int) -> int:
+    """The scene-randomization seed of servo episode ``index`` of a run with ``seed``."""
+    return int(np.random.SeedSequence([seed, 2, index]).generate_state(1)[0])
+
+
+def start_offsets(scenario: Scenario, episodes: int, seed: int) -> np.ndarray:
+    """``(episodes, 6)`` start offsets of a run, drawn from its seed alone."""
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 3]))
+    return sample_offsets(scenario, episodes, rng)
+
+
+def _render_each(scene: Scene, seeds: list[int], poses: np.ndarray) -> np.ndarray:
+    images = np.empty((len(poses), scene.size, scene.size, 3), dtype=np.uint8)
+    for i, (seed, pose) in enumerate(zip(seeds, poses, strict=True)):
+        scene.randomize(seed)
+        images[i] = scene.render(pose[None])[0]
+    return images
+
+
+def _errors(nominal: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    label = relative_pose_label(nominal, poses).astype(np.float64)
+    return label, np.linalg.norm(label[:, :3], axis=1), np.linalg.norm(label[:, 3:], axis=1)
+
+
+def run_episodes(
+    scene: Scene,
+    policy: Policy,
+    scenario: Scenario,
+    episodes: int,
+    settings: ServoSettings,
+    *,
+    seed: int = 0,
+    method: str = "",
+    progress: Progress | None = None,
+) -> ServoRun:
+    """Servo ``episodes`` episodes with ``policy`` in ``scene``; see the module docstring."""
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise UsageError(f"servo episodes must be a positive integer, got {episodes!r}")
+    if policy.image_size is not None and policy.image_size != scene.size:
+        raise UsageError(
+            f"method {method or type(policy).__name__} was trained on {policy.image_size}² "
+            f"images; the scene renders {scene.size}² (use --size {policy.image_size})"
+        )
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise UsageError(f"servo seed must be a non-negative integer, got {seed!r}")
+    ranges = resolve_ranges(scenario)
+    started = time.perf_counter()
+    offsets = start_offsets(ranges, episodes, seed)
+    seeds = [episode_scene_seed(seed, e) for e in range(episodes)]
+    nominal = scene.nominal_pose()
+    reference_poses = scene.reach(np.repeat(nominal[None], episodes, axis=0))
+    poses = scene.reach(offset_pose(nominal, offsets))
+    references = _render_each(scene, seeds, reference_poses)
+
+    _, pe, re = _errors(nominal, poses)
+    runs = [
+        Episode(e, seeds[e], offsets[e].tolist(), pe=[float(pe[e])], re=[float(re[e])])
+        for e in range(episodes)
+    ]
+    policy.start(references)
+    active = np.arange(episodes)
+    for step in range(settings.steps):
+        if active.size == 0:
+            break
+        current = _render_each(scene, [seeds[e] for e in active], poses[active])
+        if step == 0:
+            for i, e in enumerate(active):
+                runs[e].images["start"] = current[i]
+        truth, _, _ = _errors(nominal, poses[active])
+        photo = photometric_error(current, references[active])
+        estimate = policy.estimate(
+            Observation(current, references[active], active.copy(), photo, step, truth)
+        )
+        pose_estimate = np.asarray(estimate.pose, dtype=np.float64).reshape(len(active), 6)
+        finite = np.isfinite(pose_estimate).all(axis=1)
+        safe = np.where(finite[:, None], pose_estimate, 0.0)
+        moved, v, w = control_step(poses[active], safe, settings)
+        moved = scene.reach(moved)
+        _, new_pe, new_re = _errors(nominal, moved)
+        speed = np.linalg.norm(np.concatenate([v, w], axis=1), axis=1)
+        keep = []
+        for i, e in enumerate(active):
+            run = runs[e]
+            run.photometric.append(float(photo[i]))
+            run.mode.append(int(estimate.mode[i]))
+            if not finite[i]:
+                run.velocity.append(float("nan"))
+                run.diverged, run.diverged_reason = True, f"non-finite pose estimate at step {step}"
+                continue
+            poses[e] = moved[i]
+            run.velocity.append(float(speed[i]))
+            run.pe.append(float(new_pe[i]))
+            run.re.append(float(new_re[i]))
+            if not new_pe[i] < settings.diverge_pe:  # also catches a non-finite pose
+                run.diverged = True
+                run.diverged_reason = f"camera {new_pe[i]:.3g} m from the goal at step {step}"
+                continue
+            inside = new_pe[i] < settings.converge_pe and new_re[i] < settings.converge_re
+            if settings.stop_at_convergence and inside:
+                continue
+            keep.append(e)
+        active = np.asarray(keep, dtype=np.int64)
+        if progress is not None:
+            progress(step + 1, len(active))
+
+    finals = _render_each(scene, seeds, poses)
+    for e, run in enumerate(runs):
+        run.images["reference"] = references[e]
+        run.images["final"] = finals[e]
+        run.images.setdefault("start", finals[e])
+        run.finish(settings.converge_pe, settings.converge_re)
+    wall = time.perf_counter() - started
+    total_steps = sum(len(run.photometric) for run in runs)
+    return ServoRun(
+        method=method,
+        scenario=ranges.to_dict(),
+        scenario_name=scenario if isinstance(scenario, str) else "custom",
+        seed=seed,
+        settings=settings,
+        episodes=runs,
+        policy=policy.describe(),
+        scene={"size": scene.size, **scene.describe()},
+        wall_s=wall,
+        steps_per_s=total_steps / wall if wall > 0 else 0.0,
+    )
+
+
+def load_policy(method: str, checkpoint: str | Path | None, **options: Any) -> Policy:
+    """The policy of registered method ``method`` from its artifact folder."""
+    from vsbench import plugins
+
+    instance = plugins.get("method", method).obj()
+    if checkpoint is not None and not Path(checkpoint).exists():
+        raise UsageError(f"checkpoint {checkpoint} does not exist")
+    try:
+        return instance.policy(Path(checkpoint) if checkpoint is not None else None, **options)
+    except TypeError as exc:
+        if "unexpected keyword argument" not in str(exc):
+            raise
+        word = str(exc).rsplit("argument", 1)[-1].strip()
+        raise UsageError(f"method {method} has no option {word}") from None
+
+
+def servo(
+    *,
+    scene: str = "tabletop",
+    method: str,
+    checkpoint: str | Path | None = None,
+    scenario: Scenario = "proximal",
+    episodes: int = 100,
+    settings: ServoSettings | None = None,
+    size: int | None = None,
+    seed: int = 0,
+    randomization: Any = None,
+    options: Mapping[str, Any] | None = None,
+    progress: Progress | None = None,
+) -> ServoRun:
+    """Load a method's policy, build the scene at the policy's image size, run the episodes.
+
+    ``size`` defaults to the size the policy was trained at (64 for a policy without one); a
+    ``size`` that differs from it is refused.
+    """
+    from vsbench import plugins
+
+    settings = settings or ServoSettings()
+    resolve_ranges(scenario)  # bad ranges fail before anything loads
+    policy = load_policy(method, checkpoint, **dict(options or {}))
+    side = size or policy.image_size or 64
+    scene_cls = plugins.get("scene", scene).obj
+    with scene_cls(seed=seed, randomization=randomization, size=side) as world:
+        return run_episodes(
+            world, policy, scenario, episodes, settings, seed=seed, method=method, progress=progress
+        )

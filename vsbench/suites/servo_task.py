@@ -1,0 +1,156 @@
+"""The ``servo`` suite task: train a method with its own recipe, then servo it in closed loop.
+
+A servo cell names its method and what it runs on in ``params``:
+
+- ``method``: a registered method (``oracle``, ``lsd_only``, ...);
+- ``scenarios``: start-offset presets to servo from (default ``[proximal, distal]``);
+- ``data``: the training sets the method needs beyond the cell's ``train`` set (which is its
+  ``lsd`` data), each a suite dataset mapping, e.g. ``{ssd: {preset: ssd, seed: 1}}``;
+  generated through the data cache at the profile's training size;
+- ``fit``: training-profile overrides for the method's recipe; ``options``: policy options;
+- ``servo``: servo settings (``gain``, ``dt``, ``max_linear``, ``max_angular``, ...).
+
+The profile gives the image size, the training schedule, the episodes and the steps. Metrics:
+``size_mb`` (MiB of saved weights), and per scenario ``<scenario>_pe`` / ``_re`` (mean ± std of
+the final errors), ``_pe_median``, ``_converged`` (convergence rate) and ``_closer`` (the share
+of episodes that ended closer to the goal than they started).
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from vsbench.errors import UsageError
+from vsbench.leaderboard.results import MetricValue
+
+if TYPE_CHECKING:
+    from vsbench.suites.runner import PreparedCell
+    from vsbench.suites.spec import CellSpec
+    from vsbench.suites.tasks import Outcome, Stage
+
+PARAMS = ("method", "scenarios", "data", "fit", "options", "servo")
+DEFAULT_SCENARIOS = ("proximal", "distal")
+PLOTTED_EPISODES = 2
+
+
+def _params(cell: CellSpec) -> dict[str, Any]:
+    unknown = sorted(set(cell.params) - set(PARAMS))
+    if unknown:
+        raise UsageError(
+            f"cell {cell.id}: unknown servo param '{unknown[0]}' (allowed: {', '.join(PARAMS)})"
+        )
+    if "method" not in cell.params:
+        raise UsageError(f"cell {cell.id}: a servo cell needs params.method")
+    return dict(cell.params)
+
+
+def check_servo(cell: CellSpec) -> list[str]:
+    """Every problem with a servo cell's names, without running anything."""
+    from vsbench import plugins
+    from vsbench.scenes import preset_ranges
+    from vsbench.servo.control import ServoSettings
+    from vsbench.suites.spec import SuiteDataset
+
+    try:
+        params = _params(cell)
+        method = plugins.get("method", params["method"]).obj
+        for scenario in params.get("scenarios", DEFAULT_SCENARIOS):
+            preset_ranges(scenario)
+        ServoSettings(**params.get("servo", {}))
+        for role, spec in params.get("data", {}).items():
+            SuiteDataset(**{"role": "train", **spec})
+            if role not in method.datasets:
+                raise UsageError(f"method {params['method']} does not train on '{role}' data")
+    except (UsageError, TypeError, ValueError) as exc:
+        return [str(exc).splitlines()[0]]
+    return []
+
+
+def _training_data(prepared: PreparedCell, method: Any, params: dict[str, Any]) -> dict[str, Path]:
+    from vsbench.suites import datasets
+    from vsbench.suites.spec import SuiteDataset
+
+    data: dict[str, Path] = {}
+    for role in method.datasets:
+        if role in params.get("data", {}):
+            spec = SuiteDataset(**{"role": "train", **params["data"][role]})
+            data[role] = datasets.ensure(spec, prepared.profile).path
+        elif role == "lsd":
+            data[role] = prepared.datasets["train"]
+        else:
+            raise UsageError(
+                f"cell {prepared.cell.id}: method {method.name} needs '{role}' data "
+                f"(add params.data.{role})"
+            )
+    return data
+
+
+def _scenario_metrics(name: str, summary: dict[str, Any]) -> dict[str, MetricValue]:
+    n = int(summary["n"])
+    pe, re = summary["final_pe"], summary["final_re"]
+    return {
+        f"{name}_pe": MetricValue(value=pe["mean"], spread=pe["std"], n=n),
+        f"{name}_re": MetricValue(value=re["mean"], spread=re["std"], n=n),
+        f"{name}_pe_median": MetricValue(value=pe["median"], n=n),
+        f"{name}_converged": MetricValue(value=summary["convergence_rate"], n=n),
+        f"{name}_closer": MetricValue(value=summary["closer_rate"], n=n),
+    }
+
+
+def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
+    """Fit the cell's method, servo it from every scenario, and score the episodes."""
+    from vsbench import plugins
+    from vsbench.methods import weights_bytes
+    from vsbench.provenance import write_json_atomic
+    from vsbench.servo.control import ServoSettings
+    from vsbench.servo.plots import plot_run
+    from vsbench.servo.runner import run_episodes
+
+    cell, profile = prepared.cell, prepared.profile
+    params = _params(cell)
+    method = plugins.get("method", params["method"]).obj()
+    settings = ServoSettings(**{**params.get("servo", {}), "steps": profile.steps})
+    artifact = prepared.folder / "artifact"
+    if artifact.exists():  # what a killed attempt left behind
+        shutil.rmtree(artifact)
+    stage("train")
+    fit_settings: dict[str, Any] = dict(params.get("fit", {}))
+    if cell.encoder:
+        fit_settings["encoder"] = cell.encoder
+    method.fit(
+        _training_data(prepared, method, params),
+        artifact,
+        profile=profile.training,
+        seed=cell.seed,
+        **fit_settings,
+    )
+    policy = method.policy(artifact, **params.get("options", {}))
+    scene_cls = plugins.get("scene", "tabletop").obj
+    metrics = {"size_mb": MetricValue(value=weights_bytes(artifact) / 2**20)}
+    runs: dict[str, Any] = {}
+    for scenario in params.get("scenarios", DEFAULT_SCENARIOS):
+        stage(f"servo {scenario}")
+        with scene_cls(seed=cell.seed, size=policy.image_size or profile.image_size) as scene:
+            run = run_episodes(
+                scene,
+                policy,
+                scenario,
+                profile.episodes,
+                settings,
+                seed=cell.seed,
+                method=method.name,
+            )
+        write_json_atomic(prepared.folder / f"servo-{scenario}.json", run.to_dict(traces=True))
+        plot_run(run.episodes, prepared.folder / "plots" / scenario, cell.id, PLOTTED_EPISODES)
+        metrics.update(_scenario_metrics(scenario, run.summary()))
+        runs[scenario] = {"wall_s": run.wall_s, "steps_per_s": run.steps_per_s}
+    provenance = {
+        "method": method.name,
+        "artifact": str(artifact),
+        "policy": policy.describe(),
+        "servo": settings.to_dict(),
+        "runs": runs,
+    }
+    return metrics, provenance
