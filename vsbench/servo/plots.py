@@ -41,8 +41,11 @@ def plot_episode(episode: Episode, path: str | Path, title: str = "") -> Path:
 
     reference = episode.images["reference"]
     figure, axes = plt.subplots(1, 4, figsize=(14, 3.4))
-    for axis, key, label in ((axes[0], "start", "start"), (axes[1], "final", "final")):
-        axis.imshow(error_image(episode.images[key], reference), cmap="gray", vmin=0, vmax=1)
+    errors = {key: error_image(episode.images[key], reference) for key in ("start", "final")}
+    # One shared scale, from the start image, so the two panels compare directly.
+    top = max(float(errors["start"].max()), 1e-6)
+    for axis, key, label in ((axes[0], "start", "start"), (axes[1], "final", "end")):
+        axis.imshow(errors[key], cmap="gray", vmin=0, vmax=top)
         axis.set_title(f"|I − I*| at the {label}")
         axis.set_xticks([])
         axis.set_yticks([])

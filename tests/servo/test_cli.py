@@ -1,0 +1,81 @@
+"""``vsbench servo``: output, files, and one-line errors with exit code 2 on bad input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from vsbench.cli import Parser
+from vsbench.errors import VsbenchError
+
+
+def servo_main(argv: list[str]) -> int:
+    """Parse and run like ``vsbench.cli.main`` does, with the servo command added."""
+    from vsbench.servo.cli import add_commands
+
+    parser = Parser(prog="vsbench")
+    add_commands(parser.add_subparsers(dest="command", required=True))
+    try:
+        args = parser.parse_args(argv)
+        return args.handler(args)
+    except VsbenchError as exc:
+        print(f"vsbench: error: {exc}")
+        return exc.exit_code
+
+
+BASE = ["servo", "--method", "oracle", "--episodes", "2", "--steps", "4", "--size", "32"]
+
+
+def test_json_summary_and_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out, plots = tmp_path / "run.json", tmp_path / "plots"
+    code = servo_main([*BASE, "--json", "--out", str(out), "--plots", str(plots)])
+    assert code == 0
+    shown = json.loads(capsys.readouterr().out)
+    assert shown["method"] == "oracle" and shown["scenario"] == "proximal"
+    assert shown["summary"]["n"] == 2 and "traces" not in shown["episodes"][0]
+    stored = json.loads(out.read_text())
+    assert len(stored["episodes"][0]["traces"]["pe"]) == 5
+    assert sorted(p.name for p in plots.iterdir()) == ["episode-000.png", "episode-001.png"]
+    assert (plots / "episode-000.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_text_summary(capsys: pytest.CaptureFixture[str]) -> None:
+    assert servo_main([*BASE, "--scenario", "distal", "--gain", "2"]) == 0
+    text = capsys.readouterr().out
+    assert "method oracle, scenario distal, 2 episodes × 4 steps, λ 2" in text
+    assert "final PE" in text and "converged" in text
+
+
+def test_custom_ranges(capsys: pytest.CaptureFixture[str]) -> None:
+    code = servo_main([*BASE, "--scenario", "tx=0.1:0.1", "--range", "tz=-0.01:0.01", "--json"])
+    assert code == 0
+    shown = json.loads(capsys.readouterr().out)
+    assert shown["scenario"] == "custom" and shown["ranges"]["tx"] == [0.1, 0.1]
+    assert shown["ranges"]["tz"] == [-0.01, 0.01] and shown["ranges"]["ty"] == [0.0, 0.0]
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--scenario", "tx=0.1:-0.1"], "range tx=0.1:-0.1: min 0.1 is above max -0.1"),
+        (["--range", "rz=0.2:0.1"], "min 0.2 is above max 0.1"),
+        (["--gain", "0"], "servo gain (λ) must be a positive number, got 0.0"),
+        (["--gain", "-1"], "servo gain (λ) must be a positive number"),
+        (["--scenario", "proximl"], "unknown offset preset 'proximl'; did you mean proximal?"),
+        (["--option", "noise=0.1"], "method oracle has no option 'noise'"),
+        (["--checkpoint", "/nonexistent/run"], "checkpoint /nonexistent/run does not exist"),
+    ],
+)
+def test_bad_input_is_one_line_with_exit_code_2(
+    extra: list[str], message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert servo_main([*BASE, *extra]) == 2
+    shown = capsys.readouterr().out.strip()
+    assert message in shown and "\n" not in shown
+
+
+def test_unknown_method_names_the_close_ones(capsys: pytest.CaptureFixture[str]) -> None:
+    assert servo_main(["servo", "--method", "oracel"]) == 2
+    assert "unknown method 'oracel'; did you mean oracle" in capsys.readouterr().out

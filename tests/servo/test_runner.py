@@ -1,0 +1,109 @@
+"""The batched runner: lock-step episodes, one policy call per step, drop-outs, NaN handling."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+import pytest
+
+from vsbench.errors import UsageError
+from vsbench.methods import MODE_LSD, NO_MODE, Estimate, Observation, Policy
+from vsbench.scenes import Scene
+from vsbench.servo.control import ServoSettings
+from vsbench.servo.runner import run_episodes, start_offsets
+
+SIZE = 32
+
+
+@pytest.fixture(scope="module")
+def scene() -> Iterator[Scene]:
+    from vsbench_mujoco.tabletop import TabletopScene
+
+    world = TabletopScene(size=SIZE)
+    yield world
+    world.close()
+
+
+class Recording(Policy):
+    """The true pose, except NaN for the episodes in ``broken`` from step ``at``; records the
+    batch it was called with at every step."""
+
+    def __init__(self, broken: tuple[int, ...] = (), at: int = 0) -> None:
+        self.broken, self.at = broken, at
+        self.calls: list[np.ndarray] = []
+        self.started = 0
+
+    def start(self, references: np.ndarray) -> None:
+        self.started = len(references)
+
+    def estimate(self, observation: Observation) -> Estimate:
+        self.calls.append(observation.episodes.copy())
+        assert observation.current.shape == (len(observation.episodes), SIZE, SIZE, 3)
+        pose = observation.truth.copy()
+        if observation.step >= self.at:
+            pose[np.isin(observation.episodes, self.broken)] = np.nan
+        return Estimate(pose, np.full(len(pose), NO_MODE))
+
+
+def test_nan_predictions_mark_the_episode_diverged_and_the_run_goes_on(scene: Scene) -> None:
+    policy = Recording(broken=(1,), at=2)
+    run = run_episodes(scene, policy, "proximal", 3, ServoSettings(steps=6))
+    assert policy.started == 3
+    assert [len(c) for c in policy.calls] == [3, 3, 3, 2, 2, 2]  # one call per step
+    broken = run.episodes[1]
+    assert broken.diverged and "non-finite pose estimate at step 2" in broken.diverged_reason
+    assert not broken.converged and broken.steps_run == 2 and len(broken.photometric) == 3
+    assert np.isnan(broken.velocity[-1]) and np.isfinite(broken.final_pe)
+    for healthy in (run.episodes[0], run.episodes[2]):
+        assert not healthy.diverged and healthy.steps_run == 6
+        assert healthy.final_pe < healthy.start_pe
+    assert run.summary()["divergence_rate"] == pytest.approx(1 / 3)
+
+
+def test_converged_episodes_drop_out_when_asked(scene: Scene) -> None:
+    settings = ServoSettings(gain=5.0, dt=0.1, steps=30, stop_at_convergence=True)
+    policy = Recording()
+    run = run_episodes(scene, policy, "proximal", 2, settings)
+    sizes = [len(c) for c in policy.calls]
+    assert sizes[0] == 2 and sizes == sorted(sizes, reverse=True) and len(sizes) < 30
+    for episode in run.episodes:
+        assert episode.converged and episode.steps_run == episode.steps_to_converge
+
+
+def test_a_camera_far_from_the_goal_diverges(scene: Scene) -> None:
+    class Away(Policy):
+        def estimate(self, observation: Observation) -> Estimate:
+            return Estimate(-20 * observation.truth, np.full(len(observation.truth), MODE_LSD))
+
+    run = run_episodes(scene, Away(), "proximal", 2, ServoSettings(steps=20, diverge_pe=0.5))
+    assert all(e.diverged and "from the goal" in e.diverged_reason for e in run.episodes)
+    assert all(e.steps_run < 20 for e in run.episodes)
+
+
+def test_episodes_start_at_scenario_offsets_from_the_seed(scene: Scene) -> None:
+    run = run_episodes(scene, Recording(), "proximal", 4, ServoSettings(steps=1), seed=7)
+    offsets = start_offsets("proximal", 4, 7)
+    np.testing.assert_allclose([e.start_offset for e in run.episodes], offsets)
+    np.testing.assert_allclose(
+        [e.start_pe for e in run.episodes], np.linalg.norm(offsets[:, :3], axis=1), rtol=1e-6
+    )
+    assert np.all(np.abs(offsets[:, :2]) <= 0.15) and np.all(np.abs(offsets[:, 5]) <= 0.15)
+    assert len({e.scene_seed for e in run.episodes}) == 4
+    first = run.episodes[0]
+    assert first.photometric[0] > 0 and first.images["reference"].shape == (SIZE, SIZE, 3)
+
+
+def test_custom_ranges_and_bad_input(scene: Scene) -> None:
+    run = run_episodes(scene, Recording(), {"tx": (0.05, 0.05)}, 1, ServoSettings(steps=1))
+    assert run.episodes[0].start_offset == pytest.approx([0.05, 0, 0, 0, 0, 0])
+    with pytest.raises(UsageError, match="min 0.1 is above max -0.1"):
+        run_episodes(scene, Recording(), {"tx": (0.1, -0.1)}, 1, ServoSettings(steps=1))
+    with pytest.raises(UsageError, match="episodes must be a positive integer"):
+        run_episodes(scene, Recording(), "proximal", 0, ServoSettings(steps=1))
+
+    class Sized(Recording):
+        image_size = 64
+
+    with pytest.raises(UsageError, match="trained on 64² images; the scene renders 32²"):
+        run_episodes(scene, Sized(), "proximal", 1, ServoSettings(steps=1))
