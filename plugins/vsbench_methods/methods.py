@@ -14,7 +14,7 @@ import numpy as np
 
 from vsbench.errors import UsageError
 from vsbench.methods import MODE_SSD, Method, Observation
-from vsbench_methods.networks import Network
+from vsbench_methods.networks import CnnPolicy, Network
 from vsbench_methods.policies import ImplicitPolicy, SinglePolicy, SwitchPolicy
 
 DEFAULT_ENCODER = "ours_resnet18"
@@ -28,7 +28,9 @@ def _need(method: str, data: dict[str, Path], roles: tuple[str, ...]) -> None:
         )
 
 
-def _train_pose(encoder: str, data: Path, out: Path, profile: Any, seed: int, **settings: Any):
+def _train_pose(
+    encoder: str, data: Path, out: Path, profile: Any, seed: int, **settings: Any
+) -> dict[str, Any]:
     from vsbench.training.train import train
 
     return train(encoder, data, out, profile=profile, seed=seed, progress=False, **settings)
@@ -57,13 +59,24 @@ class LsdOnly(Method):
     name = "lsd_only"
     datasets = ("lsd",)
 
-    def fit(self, data, out, *, encoder=DEFAULT_ENCODER, profile="quick", seed=0, **settings):
+    def fit(
+        self,
+        data: dict[str, Path],
+        out: Path,
+        *,
+        encoder: str = DEFAULT_ENCODER,
+        profile: Any = "quick",
+        seed: int = 0,
+        **settings: Any,
+    ) -> Path:
         _need(self.name, data, self.datasets)
         out = Path(out)
         _train_pose(encoder, data["lsd"], out / "lsd", profile, seed, **settings)
         return self.write_artifact(out, {"encoder": encoder, "networks": ["lsd"]})
 
-    def policy(self, artifact, *, calibrate_bias=False, precision="32-true"):
+    def policy(
+        self, artifact: Path | None, *, calibrate_bias: bool = False, precision: str = "32-true"
+    ) -> CnnPolicy:
         self.read_artifact(artifact)
         nets = _networks(Path(artifact), ["lsd"], precision)
         nets["lsd"].require("pose", "pose regressor")
@@ -76,14 +89,25 @@ class Comb(Method):
     name = "comb"
     datasets = ("lsd", "ssd")
 
-    def fit(self, data, out, *, encoder=DEFAULT_ENCODER, profile="quick", seed=0, **settings):
+    def fit(
+        self,
+        data: dict[str, Path],
+        out: Path,
+        *,
+        encoder: str = DEFAULT_ENCODER,
+        profile: Any = "quick",
+        seed: int = 0,
+        **settings: Any,
+    ) -> Path:
         _need(self.name, data, self.datasets)
         out = Path(out)
         both = combined(data["lsd"], data["ssd"])
         _train_pose(encoder, both, out / "comb", profile, seed, **settings)
         return self.write_artifact(out, {"encoder": encoder, "networks": ["comb"]})
 
-    def policy(self, artifact, *, calibrate_bias=False, precision="32-true"):
+    def policy(
+        self, artifact: Path | None, *, calibrate_bias: bool = False, precision: str = "32-true"
+    ) -> CnnPolicy:
         self.read_artifact(artifact)
         nets = _networks(Path(artifact), ["comb"], precision)
         nets["comb"].require("pose", "pose regressor")
@@ -133,7 +157,16 @@ class VanillaSwitch(Method):
     name = "vanilla_switch"
     datasets = ("lsd", "ssd")
 
-    def fit(self, data, out, *, encoder=DEFAULT_ENCODER, profile="quick", seed=0, **settings):
+    def fit(
+        self,
+        data: dict[str, Path],
+        out: Path,
+        *,
+        encoder: str = DEFAULT_ENCODER,
+        profile: Any = "quick",
+        seed: int = 0,
+        **settings: Any,
+    ) -> Path:
         _need(self.name, data, self.datasets)
         out = Path(out)
         _train_pose(encoder, data["lsd"], out / "lsd", profile, seed, **settings)
@@ -144,8 +177,14 @@ class VanillaSwitch(Method):
         )
 
     def policy(
-        self, artifact, *, threshold=None, latch=True, calibrate_bias=False, precision="32-true"
-    ):
+        self,
+        artifact: Path | None,
+        *,
+        threshold: float | None = None,
+        latch: bool = True,
+        calibrate_bias: bool = False,
+        precision: str = "32-true",
+    ) -> CnnPolicy:
         contents = self.read_artifact(artifact)
         if threshold is None:
             threshold = contents.get("calibration", {}).get("threshold")
@@ -172,15 +211,15 @@ class CnnSwitch(Method):
 
     def fit(
         self,
-        data,
-        out,
+        data: dict[str, Path],
+        out: Path,
         *,
-        encoder=DEFAULT_ENCODER,
-        profile="quick",
-        seed=0,
-        classifier_weight=1.0,
-        **settings,
-    ):
+        encoder: str = DEFAULT_ENCODER,
+        profile: Any = "quick",
+        seed: int = 0,
+        classifier_weight: float = 1.0,
+        **settings: Any,
+    ) -> Path:
         from vsbench_methods.joint import train_joint
 
         _need(self.name, data, self.datasets)
@@ -201,7 +240,14 @@ class CnnSwitch(Method):
             out, {"encoder": encoder, "networks": ["lsd", "ssd", "classifier"]}
         )
 
-    def policy(self, artifact, *, latch=False, calibrate_bias=False, precision="32-true"):
+    def policy(
+        self,
+        artifact: Path | None,
+        *,
+        latch: bool = False,
+        calibrate_bias: bool = False,
+        precision: str = "32-true",
+    ) -> CnnPolicy:
         self.read_artifact(artifact)
         nets = _networks(Path(artifact), ["lsd", "ssd", "classifier"], precision)
         nets["lsd"].require("pose", "LSD regressor")
@@ -228,15 +274,15 @@ class ImplicitSwitch(Method):
 
     def fit(
         self,
-        data,
-        out,
+        data: dict[str, Path],
+        out: Path,
         *,
-        encoder=DEFAULT_ENCODER,
-        profile="quick",
-        seed=0,
-        classifier_weight=0.1,
-        **settings,
-    ):
+        encoder: str = DEFAULT_ENCODER,
+        profile: Any = "quick",
+        seed: int = 0,
+        classifier_weight: float = 0.1,
+        **settings: Any,
+    ) -> Path:
         from vsbench_methods.joint import train_joint
 
         _need(self.name, data, self.datasets)
@@ -253,7 +299,9 @@ class ImplicitSwitch(Method):
         )
         return self.write_artifact(out, {"encoder": encoder, "networks": ["joint"]})
 
-    def policy(self, artifact, *, calibrate_bias=False, precision="32-true"):
+    def policy(
+        self, artifact: Path | None, *, calibrate_bias: bool = False, precision: str = "32-true"
+    ) -> CnnPolicy:
         self.read_artifact(artifact)
         nets = _networks(Path(artifact), ["joint"], precision)
         nets["joint"].require("pose", "pose head")

@@ -1,0 +1,87 @@
+# The paper's switching strategies (Tab. switch2), its five non-MAML rows, beside the oracle:
+# each method trains with its own recipe on the tabletop scene, then servos from proximal and
+# distal start offsets (episodes and steps from the profile: 100 × 200 on `paper`).
+name: switching
+description: >-
+  Switching strategies for pose-based visual servoing: one CNN on LSD, one on LSD+SSD, an
+  LSD→SSD switch on the photometric error, a CNN classifier that picks the regressor, and one
+  CNN with an auxiliary domain head; final position and rotation errors after servoing from
+  proximal and distal start offsets, beside the oracle (the true pose) as the baseline.
+version: 1
+primary_metric: proximal_pe
+paper_source: Raj et al. 2020, Tab. switch2 (100 simulated episodes; PE/RE mean, in m/rad)
+
+datasets:
+  # The LSD training set of every method. Servo cells score in closed loop, so `test` names
+  # this set only because every cell names one; nothing is evaluated on it offline.
+  lsd: {scene: tabletop, preset: lsd, role: train, seed: 0}
+
+cells:
+  - {id: oracle, task: servo, train: lsd, val: null, test: lsd, params: {method: oracle}}
+  - id: lsd_only
+    task: servo
+    encoder: ours_resnet18
+    train: lsd
+    val: null
+    test: lsd
+    params: {method: lsd_only, scenarios: [proximal, distal]}
+  - id: comb
+    task: servo
+    encoder: ours_resnet18
+    train: lsd
+    val: null
+    test: lsd
+    # The methods that also learn from small-scale displacements (SSD) share these params.
+    params: &switching
+      method: comb
+      data:
+        ssd: {scene: tabletop, preset: ssd, seed: 1}
+      scenarios: [proximal, distal]
+  - id: vanilla_switch
+    task: servo
+    encoder: ours_resnet18
+    train: lsd
+    val: null
+    test: lsd
+    params: {<<: *switching, method: vanilla_switch}
+  - id: cnn_switch
+    task: servo
+    encoder: ours_resnet18
+    train: lsd
+    val: null
+    test: lsd
+    params: {<<: *switching, method: cnn_switch}
+  - id: implicit_switch
+    task: servo
+    encoder: ours_resnet18
+    train: lsd
+    val: null
+    test: lsd
+    params: {<<: *switching, method: implicit_switch}
+
+metrics:
+  size_mb: {label: model size, direction: down, format: .2f, unit: MB}
+  proximal_pe: {label: proximal PE, direction: down, format: .3f, unit: m}
+  proximal_re: {label: proximal RE, direction: down, format: .3f, unit: rad}
+  proximal_converged: {label: proximal converged, direction: up, format: .0f, scale: 100, unit: "%"}
+  proximal_pe_median: {label: proximal median PE, direction: down, format: .3f, unit: m}
+  proximal_closer: {label: proximal ended closer, direction: up, format: .0f, scale: 100, unit: "%"}
+  distal_pe: {label: distal PE, direction: down, format: .3f, unit: m}
+  distal_re: {label: distal RE, direction: down, format: .3f, unit: rad}
+  distal_converged: {label: distal converged, direction: up, format: .0f, scale: 100, unit: "%"}
+
+columns:
+  - size_mb
+  - proximal_pe
+  - proximal_re
+  - proximal_converged
+  - distal_pe
+  - distal_re
+  - distal_converged
+
+paper:
+  lsd_only: {size_mb: 64.65, proximal_pe: 0.042, proximal_re: 0.083, distal_pe: 0.079, distal_re: 0.121}
+  comb: {size_mb: 64.65, proximal_pe: 0.024, proximal_re: 0.040, distal_pe: 0.088, distal_re: 0.121}
+  vanilla_switch: {size_mb: 129.30, proximal_pe: 0.039, proximal_re: 0.073, distal_pe: 0.130, distal_re: 0.154}
+  cnn_switch: {size_mb: 177.46, proximal_pe: 0.023, proximal_re: 0.039, distal_pe: 0.031, distal_re: 0.053}
+  implicit_switch: {size_mb: 64.66, proximal_pe: 0.026, proximal_re: 0.044, distal_pe: 0.023, distal_re: 0.042}
