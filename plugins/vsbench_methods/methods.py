@@ -147,10 +147,9 @@ def calibrate_threshold(lsd: Path, ssd: Path, max_pairs: int = 4000) -> dict[str
 
 
 class VanillaSwitch(Method):
-    """Two CNNs (LSD, SSD); switches to the SSD one once the photometric error falls below a
-    threshold calibrated on the training pairs (the paper's "Vanilla-switch").
+    """Two CNNs (LSD, SSD): the SSD one takes over below a photometric-error threshold.
 
-    ``fit`` calibrates the threshold with ``calibrate_threshold`` and stores it in
+    The paper's "Vanilla-switch". ``fit`` calibrates the threshold with ``calibrate_threshold`` and stores it in
     ``method.json``; ``policy(threshold=...)`` overrides it. The switch latches by default.
     """
 
@@ -203,8 +202,9 @@ class VanillaSwitch(Method):
 
 
 class CnnSwitch(Method):
-    """Three CNNs: an LSD/SSD classifier picks the LSD or the SSD regressor at every step
-    (the paper's "CNN-switch")."""
+    """Three CNNs: an LSD/SSD classifier picks one of two regressors at every step.
+
+    The paper's "CNN-switch"."""
 
     name = "cnn_switch"
     datasets = ("lsd", "ssd")
@@ -266,8 +266,10 @@ class CnnSwitch(Method):
 
 
 class ImplicitSwitch(Method):
-    """One CNN on LSD + SSD with an auxiliary 2-way domain head trained jointly; no explicit
-    switch at run time (the paper's "Implicit-switch"). The head's answer is the mode trace."""
+    """One CNN on LSD + SSD with an auxiliary 2-way domain head, trained jointly.
+
+    The paper's "Implicit-switch": no explicit switch at run time; the domain head's answer is
+    reported as the mode."""
 
     name = "implicit_switch"
     datasets = ("lsd", "ssd")
