@@ -55,7 +55,8 @@ def bare_loop(data: SyntheticPairs, args: argparse.Namespace, precision: str) ->
     model = create_model(ENCODER, ["pose"]).train()
     model.set_normalization(mean, std)
     model = model.to(memory_format=torch.channels_last)
-    optimizer = torch.optim.Adam(model.parameters(), lr=1e-4, weight_decay=4e-5)
+    # The same optimizer as the Lightning module: fused Adam.
+    optimizer = torch.optim.Adam(model.parameters(), lr=1e-4, weight_decay=4e-5, fused=True)
     loss_fn = MseLoss()
     autocast = (
         torch.autocast("cpu", dtype=torch.bfloat16)

@@ -167,6 +167,7 @@ def build_parser() -> Parser:
     from vsbench.data.cli import add_commands as add_data_commands
     from vsbench.leaderboard.cli import add_commands as add_leaderboard_commands
     from vsbench.models.cli import add_commands as add_model_commands
+    from vsbench.servo.cli import add_commands as add_servo_commands
     from vsbench.suites.cli import add_commands as add_suite_commands
     from vsbench.training.cli import add_commands as add_training_commands
 
@@ -174,6 +175,7 @@ def build_parser() -> Parser:
         add_data_commands,
         add_model_commands,
         add_training_commands,
+        add_servo_commands,
         add_suite_commands,
         add_leaderboard_commands,
     ):

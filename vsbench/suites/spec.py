@@ -38,6 +38,12 @@ class CellSpec(Strict):
     test: str = "test"
     seed: int = 0
     params: dict[str, Any] = Field(default_factory=dict)
+    # Per profile, params laid over ``params``: a cost the profile cannot afford for this cell.
+    profile_params: dict[str, dict[str, Any]] = Field(default_factory=dict)
+
+    def params_for(self, profile: str) -> dict[str, Any]:
+        """The cell's params under ``profile``."""
+        return {**self.params, **self.profile_params.get(profile, {})}
 
     @field_validator("id")
     @classmethod

@@ -46,32 +46,50 @@ def run_constant(prepared: PreparedCell, stage: Stage) -> Outcome:
     return metrics, {"weights": "none: the training set's mean label", "label_mean": mean.tolist()}
 
 
+def training_pairs(path: Any, limit: int | None) -> Any:
+    """The training set, or its first ``limit`` pairs where a profile cannot afford them all."""
+    from vsbench.data.dataset import load_dataset
+    from vsbench.training.data import PairSubset
+
+    dataset = load_dataset(path)
+    if limit is None or limit >= len(dataset):
+        return dataset
+    return PairSubset(dataset, list(range(int(limit))))
+
+
 def run_regression(prepared: PreparedCell, stage: Stage) -> Outcome:
     """Train the cell's encoder with a pose head, then score it on the test set."""
     from vsbench.models.factory import parameter_count
     from vsbench.training.train import evaluate, train
 
     cell = prepared.cell
+    params = cell.params_for(prepared.profile.name)
     run = prepared.folder / "run"
     if run.exists():  # what a killed attempt left behind; its result was never recorded
         shutil.rmtree(run)
+    train_set = training_pairs(prepared.datasets["train"], params.pop("train_pairs", None))
     stage("train")
     summary = train(
         cell.encoder,
-        prepared.datasets["train"],
+        train_set,
         run,
         profile=prepared.profile.training,
         val_data=prepared.datasets.get("val"),
         seed=cell.seed,
         loss=cell.loss,
         progress=False,
-        **cell.params,
+        **params,
     )
     stage("evaluate")
     scores = evaluate(run, prepared.datasets["test"])
     metrics = _offline_metrics(scores)
     metrics["params"] = MetricValue(value=float(parameter_count(cell.encoder)))
     metrics["train_time"] = MetricValue(value=summary["wall_s"])
+    epochs = (
+        summary["provenance"]["profile"]["epochs"]
+        + summary["provenance"]["profile"]["finetune_epochs"]
+    )
+    metrics["train_samples"] = MetricValue(value=float(len(train_set) * epochs))
     metrics["inference_ms"] = MetricValue(value=scores["ms_per_pair_batch1"])
     weights = {
         **summary["provenance"]["model"],
@@ -83,9 +101,17 @@ def run_regression(prepared: PreparedCell, stage: Stage) -> Outcome:
     return metrics, weights
 
 
+def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
+    """Fit the cell's method (where it learns), then servo episodes with it."""
+    from vsbench.suites.servo_task import run_servo as run
+
+    return run(prepared, stage)
+
+
 TASKS: dict[str, Callable[[PreparedCell, Stage], Outcome]] = {
     "regression": run_regression,
     "constant": run_constant,
+    "servo": run_servo,
 }
 
 
@@ -107,6 +133,10 @@ def check(cell: CellSpec) -> list[str]:
                 problems.append(str(exc))
         if cell.loss not in LOSSES:
             problems.append(f"unknown loss '{cell.loss}' (allowed: {', '.join(LOSSES)})")
+    if cell.task == "servo":
+        from vsbench.suites.servo_task import check_servo
+
+        problems += check_servo(cell)
     return problems
 
 
