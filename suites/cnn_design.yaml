@@ -13,30 +13,37 @@ datasets:
   val: {scene: tabletop, preset: lsd, role: val, seed: 1}
   test: {scene: tabletop, preset: lsd, role: test, seed: 2}
 
+# VGG16 trains ~5x slower than the others on a CPU: at the quick profile its rows see a third
+# of the training pairs for one epoch, so that the suite fits in an hour. The train-samples
+# column shows what each row saw.
 cells:
   - {id: constant, task: constant}
+  - id: single_vgg16
+    encoder: single_vgg16
+    profile_params: {quick: {train_pairs: 4000, epochs: 1}}
+  - id: siamese_vgg16
+    encoder: siamese_vgg16
+    profile_params: {quick: {train_pairs: 4000, epochs: 1}}
+  - id: ours_vgg16
+    encoder: ours_vgg16
+    profile_params: {quick: {train_pairs: 4000, epochs: 1}}
+  - {id: siamese_googlenet, encoder: siamese_googlenet}
+  - {id: ours_googlenet, encoder: ours_googlenet}
+  - {id: single_resnet18, encoder: single_resnet18}
+  - {id: siamese_resnet18, encoder: siamese_resnet18}
+  - {id: ours_resnet18, encoder: ours_resnet18}
   - {id: ours_resnet18_eq2, encoder: ours_resnet18, loss: auto}  # Eq. 2, learned balance
-
-matrix:
-  encoder:
-    - single_vgg16
-    - siamese_vgg16
-    - ours_vgg16
-    - siamese_googlenet
-    - ours_googlenet
-    - single_resnet18
-    - siamese_resnet18
-    - ours_resnet18
 
 metrics:
   rl: {label: RL, direction: down, format: .6f}
   median_t: {label: median t error, direction: down, format: .2f, scale: 100, unit: cm}
   median_r: {label: median θu error, direction: down, format: .3f, unit: rad}
   params: {label: params, direction: down, format: .2f, scale: 1.0e-6, unit: M}
+  train_samples: {label: train samples, direction: up, format: .0f}
   train_time: {label: train time, direction: down, format: .0f, unit: s}
   inference_ms: {label: inference, direction: down, format: .2f, unit: ms/pair}
 
-columns: [rl, median_t, median_r, params, train_time, inference_ms]
+columns: [rl, median_t, median_r, params, train_samples, train_time, inference_ms]
 
 paper:
   single_vgg16: {rl: 0.000634, params: 134.3e6}

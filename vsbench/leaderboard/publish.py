@@ -40,7 +40,7 @@ def terminal_table(board: table.Leaderboard):  # -> rich.table.Table
     from vsbench.leaderboard.render import _header_cells, _row_texts
 
     out = Table(title=f"{board.name} (profile {board.profile})", title_justify="left")
-    out.add_column("cell")
+    out.add_column("cell", no_wrap=True)
     for _, title, is_paper in _header_cells(board):
         out.add_column(title, justify="right", style="dim" if is_paper else None)
     best = board.best_row(board.primary_metric)

@@ -49,7 +49,7 @@ PROFILES: dict[str, Profile] = {
         name="quick",
         description="the default: a 2-core laptop CPU, a suite in under an hour",
         image_size=64,
-        pairs={"train": 16000, "val": 1000, "test": 2000},
+        pairs={"train": 12000, "val": 500, "test": 1000},
         episodes=20,
         steps=100,
     ),
