@@ -7,7 +7,6 @@ from typing import Any, ClassVar
 
 from vsbench.models.backbone import (
     Backbone,
-    find_cached_file,
     load_part,
     load_weights_file,
     widen_conv,
@@ -40,12 +39,7 @@ class GoogLeNet(Backbone):
     stem_channels: ClassVar[int] = 192
     feature_channels: ClassVar[int] = 1024
     weights_source: ClassVar[str] = "torchvision:GoogLeNet_Weights.IMAGENET1K_V1"
-    hf_repos: ClassVar[list[str]] = []
     hub_patterns: ClassVar[list[str]] = ["googlenet-*.pth"]
-
-    @classmethod
-    def find_local_weights(cls) -> Path | None:
-        return find_cached_file(cls.hf_repos, cls.hub_patterns)
 
     def build(
         self,

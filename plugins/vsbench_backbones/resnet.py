@@ -7,7 +7,6 @@ from typing import Any, ClassVar
 
 from vsbench.models.backbone import (
     Backbone,
-    find_cached_file,
     load_part,
     load_weights_file,
     widen_conv,
@@ -47,10 +46,6 @@ class ResNet18(Backbone):
     # torchvision's resnet18 checkpoint uses the same tensor names as timm's.
     hf_repos: ClassVar[list[str]] = ["timm/resnet18.a1_in1k", "timm/resnet18.tv_in1k"]
     hub_patterns: ClassVar[list[str]] = ["resnet18-*.pth"]
-
-    @classmethod
-    def find_local_weights(cls) -> Path | None:
-        return find_cached_file(cls.hf_repos, cls.hub_patterns)
 
     def build(
         self,

@@ -7,7 +7,6 @@ from typing import Any, ClassVar
 
 from vsbench.models.backbone import (
     Backbone,
-    find_cached_file,
     load_part,
     load_weights_file,
     widen_conv,
@@ -29,10 +28,6 @@ class Vgg16(Backbone):
     weights_source: ClassVar[str] = "timm:vgg16.tv_in1k"
     hf_repos: ClassVar[list[str]] = ["timm/vgg16.tv_in1k"]
     hub_patterns: ClassVar[list[str]] = ["vgg16-*.pth"]
-
-    @classmethod
-    def find_local_weights(cls) -> Path | None:
-        return find_cached_file(cls.hf_repos, cls.hub_patterns)
 
     def build(
         self,

@@ -35,6 +35,9 @@ class Backbone:
     std: ClassVar[tuple[float, float, float]] = IMAGENET_STD
     # Where pretrained weights come from, e.g. "timm:resnet18.a1_in1k" or "torchvision:...".
     weights_source: ClassVar[str] = ""
+    # Where a local copy may already be: Hugging Face hub repos (timm) and torch hub file names.
+    hf_repos: ClassVar[list[str]] = []
+    hub_patterns: ClassVar[list[str]] = []
 
     def __init__(self) -> None:
         # What ``build`` loaded: "random", "cache:PATH" or "file:PATH" (for provenance).
@@ -59,7 +62,7 @@ class Backbone:
     @classmethod
     def find_local_weights(cls) -> Path | None:
         """The locally cached pretrained weights file, or None when there is none."""
-        return None
+        return find_cached_file(cls.hf_repos, cls.hub_patterns)
 
     def resolve_weights(self, pretrained: bool | str | Path) -> Path | None:
         """The weights file ``pretrained`` asks for (None: random init); records the choice."""
