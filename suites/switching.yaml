@@ -12,25 +12,24 @@ primary_metric: proximal_pe
 paper_source: Raj et al. 2020, Tab. switch2 (100 simulated episodes; PE/RE mean, in m/rad)
 
 datasets:
-  # The LSD training set of every method. Servo cells score in closed loop, so `test` names
-  # this set only because every cell names one; nothing is evaluated on it offline.
+  # The LSD training set of every method; servo cells score in closed loop, on no test set.
   lsd: {scene: tabletop, preset: lsd, role: train, seed: 0}
 
 cells:
-  - {id: oracle, task: servo, train: lsd, val: null, test: lsd, params: {method: oracle}}
+  - {id: oracle, task: servo, train: lsd, val: null, test: null, params: {method: oracle}}
   - id: lsd_only
     task: servo
     encoder: ours_resnet18
     train: lsd
     val: null
-    test: lsd
+    test: null
     params: {method: lsd_only, scenarios: [proximal, distal]}
   - id: comb
     task: servo
     encoder: ours_resnet18
     train: lsd
     val: null
-    test: lsd
+    test: null
     # The methods that also learn from small-scale displacements (SSD) share these params.
     params: &switching
       method: comb
@@ -42,21 +41,21 @@ cells:
     encoder: ours_resnet18
     train: lsd
     val: null
-    test: lsd
+    test: null
     params: {<<: *switching, method: vanilla_switch}
   - id: cnn_switch
     task: servo
     encoder: ours_resnet18
     train: lsd
     val: null
-    test: lsd
+    test: null
     params: {<<: *switching, method: cnn_switch}
   - id: implicit_switch
     task: servo
     encoder: ours_resnet18
     train: lsd
     val: null
-    test: lsd
+    test: null
     params: {<<: *switching, method: implicit_switch}
 
 metrics:

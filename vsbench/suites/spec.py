@@ -35,7 +35,7 @@ class CellSpec(Strict):
     loss: str = "mse"
     train: str = "train"
     val: str | None = "val"
-    test: str = "test"
+    test: str | None = "test"  # servo cells score in closed loop and need none
     seed: int = 0
     params: dict[str, Any] = Field(default_factory=dict)
     # Per profile, params laid over ``params``: a cost the profile cannot afford for this cell.

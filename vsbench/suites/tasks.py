@@ -123,6 +123,8 @@ def check(cell: CellSpec) -> list[str]:
     if cell.task not in TASKS:
         return [f"unknown task '{cell.task}' (allowed: {', '.join(TASKS)})"]
     problems = []
+    if cell.task in ("regression", "constant") and cell.test is None:
+        problems.append(f"task {cell.task} needs a test dataset")
     if cell.task == "regression":
         if not cell.encoder:
             problems.append("task regression needs an encoder")
