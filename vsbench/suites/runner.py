@@ -33,6 +33,7 @@ class PreparedCell:
     folder: Path
     datasets: dict[str, Path]
     config: dict[str, Any]
+    git_commit: str | None  # taken when the run started, before anything could change
 
 
 @dataclass
@@ -116,7 +117,7 @@ def execute_cell(prepared: PreparedCell, report: Report) -> CellResult:
         "config": prepared.config,
         "seed": prepared.cell.seed,
         "cache_key": prepared.key,
-        "git_commit": provenance.git_commit(),
+        "git_commit": prepared.git_commit,
     }
     try:
         prepared.folder.mkdir(parents=True, exist_ok=True)
@@ -157,6 +158,7 @@ def run_suite(
     from vsbench.suites.display import Display
 
     started = time.perf_counter()
+    commit = provenance.git_commit()
     spec = load_spec(find_suite(target))
     profile = get_profile(profile_name)
     executor_entry = plugins.get("executor", executor_name)
@@ -204,6 +206,7 @@ def run_suite(
                     cell_folder,
                     datasets_by_role,
                     config,
+                    commit,
                 )
             )
         executor = executor_entry.obj(jobs=jobs, address=address)
