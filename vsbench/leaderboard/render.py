@@ -34,13 +34,18 @@ def _row_texts(board: Leaderboard, row: Row, plus_minus: str = "±") -> list[str
     return texts
 
 
+def _short(commit: str) -> str:
+    """A commit to 12 hex digits, keeping the mark of a tree with uncommitted edits."""
+    return commit[:12] + ("-dirty" if commit.endswith("-dirty") else "")
+
+
 def _footer(board: Leaderboard) -> str:
     commits = sorted({r.provenance.get("git_commit") or "unknown" for r in board.rows})
     versions = sorted({str(r.provenance.get("versions", {}).get("vsbench")) for r in board.rows})
     source = f" Paper figures: {board.paper_source}." if board.paper_source else ""
     return (
         f"Profile `{board.profile}`, {len(board.rows)} cells, vsbench {', '.join(versions)}, "
-        f"commit {', '.join(c[:12] for c in commits)}.{source}"
+        f"commit {', '.join(_short(c) for c in commits)}.{source}"
     )
 
 
