@@ -103,7 +103,25 @@ def build(spec: SuiteSpec, profile: str, results: list[CellResult]) -> Leaderboa
     )
 
 
+def _without_home(value: Any, home: str) -> Any:
+    """``value`` with paths inside the vsbench home written relative to ``$VSBENCH_HOME``, so a
+    published leaderboard does not carry the folders of the machine that ran it."""
+    if isinstance(value, dict):
+        return {key: _without_home(item, home) for key, item in value.items()}
+    if isinstance(value, list):
+        return [_without_home(item, home) for item in value]
+    if isinstance(value, str) and value.startswith(home):
+        return "$VSBENCH_HOME" + value[len(home) :]
+    return value
+
+
 def provenance_of(result: CellResult) -> dict[str, Any]:
+    from vsbench.suites.cache import home
+
+    return _without_home(_provenance(result), str(home()))
+
+
+def _provenance(result: CellResult) -> dict[str, Any]:
     return {
         "cache_key": result.cache_key,
         "git_commit": result.git_commit,

@@ -96,7 +96,7 @@ def run_regression(prepared: PreparedCell, stage: Stage) -> Outcome:
         "precision": summary["provenance"]["precision"],
         "best_epoch": summary["best_epoch"],
         "train_samples_per_s": summary["train_samples_per_s"],
-        "run": str(run),
+        "run": f"cells/{prepared.key}/run",  # under VSBENCH_HOME
     }
     return metrics, weights
 
