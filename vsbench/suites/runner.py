@@ -33,7 +33,7 @@ class PreparedCell:
     folder: Path
     datasets: dict[str, Path]
     config: dict[str, Any]
-    git_commit: str | None  # taken when the run started, before anything could change
+    git_commit: str | None = None  # taken when the run started, before anything could change
 
 
 @dataclass
