@@ -1,16 +1,13 @@
 """Training a model whose heads include a domain classifier (``mode``: 0 = lsd, 1 = ssd).
 
-``vsbench.training.train`` fits a pose head alone; the switching methods also need a
-classifier, alone (cnn_switch) or beside the pose head (implicit_switch). This is that path,
-built from the same parts as ``train`` (profiles, splits, normalization, checkpoints, the
-best-and-fine-tune schedule) so a run folder looks the same: ``best.safetensors`` +
-``best.json`` and ``train.json``.
+``vsbench.training.train`` fits a pose head by default; the switching methods also need a
+classifier, alone (cnn_switch) or beside the pose head (implicit_switch). This is that path:
+``train`` with these heads and a Lightning module that adds the cross-entropy, so a run folder
+looks the same: ``best.safetensors`` + ``best.json`` and ``train.json``.
 """
 
 from __future__ import annotations
 
-import time
-import warnings
 from pathlib import Path
 from typing import Any
 
@@ -94,116 +91,29 @@ def train_joint(
     """Train ``encoder`` with a ``mode`` classifier head (and a ``pose`` head when
     ``with_pose``) on dataset folder ``data``; write the run folder ``out``. ``overrides``
     replace training-profile fields, as in ``train``. Returns the content of ``train.json``."""
-    import numpy as np
-    import pytorch_lightning as pl
+    from vsbench.training.train import train
 
-    from vsbench import hardware
-    from vsbench.errors import UsageError
-    from vsbench.models.checkpoint import save_checkpoint
-    from vsbench.models.factory import create_model
-    from vsbench.provenance import git_commit, versions, write_json_atomic
-    from vsbench.training.data import (
-        channel_stats,
-        image_size,
-        load_pairs,
-        make_loader,
-        split_train_val,
-    )
-    from vsbench.training.module import BestAndFinetune
-    from vsbench.training.precision import resolve_precision
-    from vsbench.training.profiles import get_profile
-
-    started = time.time()
-    settings = get_profile(profile) if isinstance(profile, str) else profile
-    unknown = sorted(set(overrides) - set(settings.to_dict()))
-    if unknown:
-        raise UsageError(f"unknown training setting '{unknown[0]}'")
-    settings = settings.with_overrides(**overrides)
-    precision = resolve_precision("auto", "auto")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    pl.seed_everything(seed, workers=True, verbose=False)
-    dataset = load_pairs(data)
-    train_set, val_set = split_train_val(dataset, settings.val_fraction, seed)
-    mean, std = channel_stats(train_set, settings.norm_samples, seed)
-    label_mean = np.asarray(train_set.labels, dtype=np.float64).mean(0).tolist()
     heads = {MODE_HEAD: "classifier", **({POSE_HEAD: "pose"} if with_pose else {})}
-    model = create_model(
-        encoder,
-        heads,
-        pretrained=settings.pretrained,
-        allow_random_init=settings.allow_random_init,
-    )
-    model.set_normalization(mean, std)
-    model = model.to(memory_format=torch.channels_last)
-    module = JointRegression(
-        model,
-        with_pose=with_pose,
-        classifier_weight=classifier_weight,
-        loss=settings.loss,
-        lr=settings.lr,
-        weight_decay=settings.weight_decay,
-    )
-    provenance = {
-        "model": model.provenance,
-        "precision": precision,
-        "seed": seed,
-        "profile": settings.to_dict(),
-        "data": str(data),
-        "heads": heads,
-        "classifier_weight": classifier_weight,
-        "image_size": image_size(train_set),
-        "train_pairs": len(train_set),
-        "val_pairs": len(val_set),
-        "versions": versions(),
-        "git_commit": git_commit(),
-        "hardware": hardware.summary(),
-    }
 
-    def save(trained: torch.nn.Module, epoch: int, metrics: dict[str, float]) -> None:
-        save_checkpoint(
-            trained,
-            out / "best",
-            {
-                "epoch": epoch,
-                "val": {k: v for k, v in metrics.items() if k.startswith("val_")},
-                "label_mean": label_mean,
-                "image_size": provenance["image_size"],
-                "stem_frozen": model.encoder.stem_frozen,
-                "provenance": provenance,
-            },
+    def make_module(model: torch.nn.Module, settings: Any) -> JointRegression:
+        return JointRegression(
+            model,
+            with_pose=with_pose,
+            classifier_weight=classifier_weight,
+            loss=settings.loss,
+            lr=settings.lr,
+            weight_decay=settings.weight_decay,
         )
 
-    best = BestAndFinetune(
-        save, settings.epochs if settings.finetune_epochs else 0, settings.finetune_lr
-    )
-    trainer = pl.Trainer(
-        max_epochs=settings.epochs + settings.finetune_epochs,
-        accelerator="auto",
+    return train(
+        encoder,
+        data,
+        out,
+        profile=profile,
+        seed=seed,
         devices=1,
-        precision=precision,
-        logger=False,
-        callbacks=[best],
-        num_sanity_val_steps=0,
-        enable_checkpointing=False,
-        enable_progress_bar=False,
-        enable_model_summary=False,
-        default_root_dir=str(out),
+        progress=False,
+        heads=heads,
+        make_module=make_module,
+        **overrides,
     )
-    loader = make_loader(train_set, settings.batch_size, shuffle=True, seed=seed)
-    val_loader = make_loader(val_set, settings.batch_size, shuffle=False, seed=seed)
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=".*does not have many workers.*")
-        trainer.fit(module, loader, val_loader)
-    summary = {
-        "encoder": encoder,
-        "heads": heads,
-        "checkpoint": "best.safetensors",
-        "best_epoch": best.best_epoch,
-        "best": best.best_metrics,
-        "history": best.history,
-        "wall_s": time.time() - started,
-        "provenance": provenance,
-    }
-    write_json_atomic(out / "train.json", summary)
-    return summary

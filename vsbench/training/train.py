@@ -60,9 +60,14 @@ def train(
     strategy: str = "auto",
     num_nodes: int = 1,
     progress: bool = True,
+    heads: Any = ("pose",),
+    make_module: Any = None,
     **overrides: Any,
 ) -> dict[str, Any]:
     """Train encoder ``encoder`` with a pose head on ``data``; write the run folder ``out``.
+
+    ``heads`` and ``make_module(model, settings)`` (a Lightning module; by default
+    ``PoseRegression``) let a method train other heads the same way, e.g. a domain classifier.
 
     ``data`` / ``val_data``: dataset folders or dataset objects; without ``val_data`` the
     profile's ``val_fraction`` of ``data`` (a seeded split) validates. ``overrides`` replace
@@ -116,17 +121,19 @@ def train(
     mean, std = channel_stats(train_set, settings.norm_samples, seed)
     label_mean = np.asarray(train_set.labels, dtype=np.float64).mean(0).tolist()
 
-    model = create_model(
-        encoder, ["pose"], pretrained=pretrained, allow_random_init=allow_random_init
-    )
+    model = create_model(encoder, heads, pretrained=pretrained, allow_random_init=allow_random_init)
     model.set_normalization(mean, std)
     model = model.to(memory_format=torch.channels_last)
-    module = PoseRegression(
-        model, loss=settings.loss, lr=settings.lr, weight_decay=settings.weight_decay
-    )
+    if make_module is None:
+        module = PoseRegression(
+            model, loss=settings.loss, lr=settings.lr, weight_decay=settings.weight_decay
+        )
+    else:
+        module = make_module(model, settings)
 
     provenance: dict[str, Any] = {
         "model": model.provenance,
+        "heads": heads if isinstance(heads, dict) else list(heads),
         "precision": precision,
         "seed": seed,
         "profile": settings.to_dict(),
