@@ -125,6 +125,20 @@ def _fovy_jitter(value: Any) -> float:
 # --------------------------------------------------------------------------- scene
 
 
+def load_triton_before_gl() -> None:
+    """Import triton, where installed, before the first offscreen GL context exists.
+
+    Triton carries its own LLVM. Loaded after Mesa's software rasterizer (llvmpipe, which links
+    the system LLVM) it crashes the process with a segmentation fault; loaded before, both work.
+    torch loads triton lazily (Lightning and torch.compile do), so a process that renders and
+    then trains would crash without this.
+    """
+    import importlib.util
+
+    if importlib.util.find_spec("triton") is not None:
+        import triton  # noqa: F401
+
+
 class Scene:
     """Base class of scenes; register subclasses through ``register_scenes``.
 
@@ -139,6 +153,8 @@ class Scene:
     def __init__(
         self, seed: int = 0, randomization: Randomization | str | None = None, size: int = 64
     ) -> None:
+        # Here, not in each scene plugin: any scene that renders through Mesa needs it.
+        load_triton_before_gl()
         self.seed = seed
         self.randomization = Randomization.parse(randomization)
         self.size = size

@@ -17,21 +17,6 @@ import numpy as np
 
 from vsbench.scenes import Randomization, Scene
 
-
-def load_triton_before_gl() -> None:
-    """Import triton, where installed, before the first offscreen GL context exists.
-
-    Triton carries its own LLVM. Loaded after Mesa's software rasterizer (llvmpipe, which links
-    the system LLVM) it crashes the process with a segmentation fault; loaded before, both work.
-    torch loads triton lazily (Lightning and torch.compile do), so a process that renders and
-    then trains would crash without this.
-    """
-    import importlib.util
-
-    if importlib.util.find_spec("triton") is not None:
-        import triton  # noqa: F401
-
-
 BRICK_SIZE = (0.20, 0.10, 0.06)  # metres, full extents along x, y, z
 TABLE_HALF = (1.20, 0.90)  # half extents of the table top, wider than the nominal view
 PLACEMENT_HALF = (0.85, 0.70)  # distractors stand within this part of the table
@@ -462,7 +447,6 @@ class TabletopScene(Scene):
     def _ready_renderer(self) -> Any:
         if self._renderer is None:
             mujoco = self._mujoco
-            load_triton_before_gl()
             self._renderer = mujoco.Renderer(self.model, self.size, self.size)
             flags = self._renderer.scene.flags
             flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.randomization.shadows
