@@ -36,6 +36,10 @@ cells:
       data:
         ssd: {scene: tabletop, preset: ssd, seed: 1}
       scenarios: [proximal, distal]
+    # On the quick profile, the networks that learn from LSD + SSD (twice the pairs) see them
+    # once: as many samples as the LSD and SSD regressors' two epochs each, so that the suite
+    # fits about an hour of a 2-core CPU.
+    profile_params: {quick: {fit: {epochs: 1}}}
   - id: vanilla_switch
     task: servo
     encoder: ours_resnet18
@@ -50,6 +54,7 @@ cells:
     val: null
     test: null
     params: {<<: *switching, method: cnn_switch}
+    profile_params: {quick: {fit: {classifier_epochs: 1}}}
   - id: implicit_switch
     task: servo
     encoder: ours_resnet18
@@ -57,6 +62,7 @@ cells:
     val: null
     test: null
     params: {<<: *switching, method: implicit_switch}
+    profile_params: {quick: {fit: {epochs: 1}}}
 
 metrics:
   size_mb: {label: model size, direction: down, format: .2f, unit: MB}

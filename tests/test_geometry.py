@@ -16,6 +16,7 @@ from scipy.spatial.transform import Rotation
 from vsbench.geometry import (
     integrate_twist,
     integrate_twist_torch,
+    inverse_label,
     make_pose,
     make_pose_torch,
     matrix_to_theta_u,
@@ -466,3 +467,17 @@ def test_wrong_shapes_name_the_argument_and_shape(call, message: str) -> None:
 def test_module_imports_without_torch() -> None:
     code = "import sys, vsbench.geometry; assert 'torch' not in sys.modules, 'torch imported'"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_inverse_label_is_the_label_of_the_swapped_pair() -> None:
+    rng = np.random.default_rng(0)
+    T_w_cstar = make_pose(LOOKING_DOWN, [0.0, 0.0, 1.0])
+    labels = np.concatenate(
+        [rng.uniform(-0.3, 0.3, (50, 3)), rng.uniform(-0.4, 0.4, (50, 3))], axis=1
+    )
+    T_w_c = T_w_cstar @ pose_from_label(labels)
+    forward = relative_pose_label(T_w_cstar, T_w_c)
+    swapped = relative_pose_label(T_w_c, np.repeat(T_w_cstar[None], 50, axis=0))
+    np.testing.assert_allclose(inverse_label(forward), swapped, atol=1e-6)
+    assert inverse_label(forward).dtype == np.float32
+    np.testing.assert_allclose(inverse_label(inverse_label(labels)), labels, atol=1e-12)

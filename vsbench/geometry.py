@@ -258,6 +258,18 @@ def pose_from_label(label: np.ndarray) -> np.ndarray:
     return make_pose(theta_u_to_matrix(label[..., 3:]), label[..., :3])
 
 
+def inverse_label(label: np.ndarray) -> np.ndarray:
+    """The label of the swapped pair: ``[c t_c*, θu(c R_c*)] = [−Rᵀ c*t_c, −θu]`` ``(..., 6)``.
+
+    Keeps the input dtype. ``inverse_label(inverse_label(x)) == x`` up to rounding.
+    """
+    dtype = np.asarray(label).dtype
+    label = _check_shape("label", label, (6,))
+    R = theta_u_to_matrix(label[..., 3:])
+    t = -np.einsum("...ji,...j->...i", R, label[..., :3])
+    return np.concatenate([t, -label[..., 3:]], axis=-1).astype(dtype)
+
+
 def integrate_twist(
     T_w_c: np.ndarray, v: np.ndarray, w: np.ndarray, dt: float | np.ndarray
 ) -> np.ndarray:

@@ -16,8 +16,18 @@ from vsbench.errors import UsageError
 from vsbench.methods import MODE_SSD, Method, Observation
 from vsbench_methods.networks import CnnPolicy, Network
 from vsbench_methods.policies import ImplicitPolicy, SinglePolicy, SwitchPolicy
+from vsbench_methods.shared import dataset_key, shared_training
 
 DEFAULT_ENCODER = "ours_resnet18"
+
+
+# Training defaults of every learned method's recipe (a method's ``fit`` overrides win):
+# swapped and zero-offset pairs, free to make (no renders), measured in docs/servo.md.
+AUGMENTATION = {"swap_fraction": 0.4, "zero_fraction": 0.1}
+
+
+def _recipe(settings: dict[str, Any]) -> dict[str, Any]:
+    return {**AUGMENTATION, **settings}
 
 
 def _need(method: str, data: dict[str, Path], roles: tuple[str, ...]) -> None:
@@ -29,11 +39,64 @@ def _need(method: str, data: dict[str, Path], roles: tuple[str, ...]) -> None:
 
 
 def _train_pose(
-    encoder: str, data: Path, out: Path, profile: Any, seed: int, **settings: Any
+    encoder: str,
+    data: Path,
+    out: Path,
+    profile: Any,
+    seed: int,
+    init_from: tuple[Path, dict[str, Any]] | None = None,
+    **settings: Any,
 ) -> dict[str, Any]:
+    """Train (or reuse, see ``shared_training``) a pose regressor into run folder ``out``.
+
+    ``init_from``: ``(run folder, its identity)`` of a regressor to start from. Returns the
+    identity of this training, for a later one to start from it."""
+    from vsbench.training.profiles import get_profile
     from vsbench.training.train import train
 
-    return train(encoder, data, out, profile=profile, seed=seed, progress=False, **settings)
+    schedule = get_profile(profile) if isinstance(profile, str) else profile
+    identity = {
+        "kind": "pose",
+        "encoder": encoder,
+        "data": dataset_key(data),
+        "profile": schedule.to_dict(),
+        "seed": seed,
+        "settings": {k: str(v) if isinstance(v, Path) else v for k, v in settings.items()},
+        "init_from": None if init_from is None else init_from[1],
+    }
+    start = None if init_from is None else init_from[0]
+
+    def run(folder: Path) -> None:
+        train(
+            encoder,
+            data,
+            folder,
+            profile=schedule,
+            seed=seed,
+            progress=False,
+            init_from=start,
+            **settings,
+        )
+
+    shared_training(identity, out, run)
+    return identity
+
+
+def _lsd_then_ssd(
+    encoder: str,
+    data: dict[str, Path],
+    out: Path,
+    profile: Any,
+    seed: int,
+    ssd_from_lsd: bool,
+    settings: dict[str, Any],
+) -> None:
+    """The two regressors of a switch: ``lsd/`` on LSD pairs, then ``ssd/`` on SSD pairs,
+    fine-tuned from the LSD one when ``ssd_from_lsd`` (from scratch at CPU scale, the SSD
+    regressor barely learns: its small labels carry little signal)."""
+    lsd = _train_pose(encoder, data["lsd"], out / "lsd", profile, seed, **settings)
+    start = (out / "lsd", lsd) if ssd_from_lsd else None
+    _train_pose(encoder, data["ssd"], out / "ssd", profile, seed + 1, start, **settings)
 
 
 def combined(lsd: Path, ssd: Path) -> Path:
@@ -71,16 +134,21 @@ class LsdOnly(Method):
     ) -> Path:
         _need(self.name, data, self.datasets)
         out = Path(out)
-        _train_pose(encoder, data["lsd"], out / "lsd", profile, seed, **settings)
+        _train_pose(encoder, data["lsd"], out / "lsd", profile, seed, **_recipe(settings))
         return self.write_artifact(out, {"encoder": encoder, "networks": ["lsd"]})
 
     def policy(
-        self, artifact: Path | None, *, calibrate_bias: bool = False, precision: str = "32-true"
+        self,
+        artifact: Path | None,
+        *,
+        calibrate_bias: bool = True,
+        symmetric: bool = True,
+        precision: str = "32-true",
     ) -> CnnPolicy:
         self.read_artifact(artifact)
         nets = _networks(Path(artifact), ["lsd"], precision)
         nets["lsd"].require("pose", "pose regressor")
-        return SinglePolicy(nets, calibrate_bias)
+        return SinglePolicy(nets, calibrate_bias, symmetric)
 
 
 class Comb(Method):
@@ -102,16 +170,21 @@ class Comb(Method):
         _need(self.name, data, self.datasets)
         out = Path(out)
         both = combined(data["lsd"], data["ssd"])
-        _train_pose(encoder, both, out / "comb", profile, seed, **settings)
+        _train_pose(encoder, both, out / "comb", profile, seed, **_recipe(settings))
         return self.write_artifact(out, {"encoder": encoder, "networks": ["comb"]})
 
     def policy(
-        self, artifact: Path | None, *, calibrate_bias: bool = False, precision: str = "32-true"
+        self,
+        artifact: Path | None,
+        *,
+        calibrate_bias: bool = True,
+        symmetric: bool = True,
+        precision: str = "32-true",
     ) -> CnnPolicy:
         self.read_artifact(artifact)
         nets = _networks(Path(artifact), ["comb"], precision)
         nets["comb"].require("pose", "pose regressor")
-        return SinglePolicy(nets, calibrate_bias)
+        return SinglePolicy(nets, calibrate_bias, symmetric)
 
 
 def calibrate_threshold(lsd: Path, ssd: Path, max_pairs: int = 4000) -> dict[str, float]:
@@ -164,12 +237,12 @@ class VanillaSwitch(Method):
         encoder: str = DEFAULT_ENCODER,
         profile: Any = "quick",
         seed: int = 0,
+        ssd_from_lsd: bool = True,
         **settings: Any,
     ) -> Path:
         _need(self.name, data, self.datasets)
         out = Path(out)
-        _train_pose(encoder, data["lsd"], out / "lsd", profile, seed, **settings)
-        _train_pose(encoder, data["ssd"], out / "ssd", profile, seed + 1, **settings)
+        _lsd_then_ssd(encoder, data, out, profile, seed, ssd_from_lsd, _recipe(settings))
         calibration = calibrate_threshold(data["lsd"], data["ssd"])
         return self.write_artifact(
             out, {"encoder": encoder, "networks": ["lsd", "ssd"], "calibration": calibration}
@@ -181,7 +254,8 @@ class VanillaSwitch(Method):
         *,
         threshold: float | None = None,
         latch: bool = True,
-        calibrate_bias: bool = False,
+        calibrate_bias: bool = True,
+        symmetric: bool = True,
         precision: str = "32-true",
     ) -> CnnPolicy:
         contents = self.read_artifact(artifact)
@@ -198,7 +272,9 @@ class VanillaSwitch(Method):
         def decide(observation: Observation) -> np.ndarray:
             return observation.photometric < threshold
 
-        return SwitchPolicy(nets, decide, bool(latch), calibrate_bias, threshold=float(threshold))
+        return SwitchPolicy(
+            nets, decide, bool(latch), calibrate_bias, symmetric, threshold=float(threshold)
+        )
 
 
 class CnnSwitch(Method):
@@ -218,14 +294,16 @@ class CnnSwitch(Method):
         profile: Any = "quick",
         seed: int = 0,
         classifier_weight: float = 1.0,
+        classifier_epochs: int | None = None,
+        ssd_from_lsd: bool = True,
         **settings: Any,
     ) -> Path:
+        """``classifier_epochs`` overrides the schedule's epochs for the classifier alone."""
         from vsbench_methods.joint import train_joint
 
         _need(self.name, data, self.datasets)
         out = Path(out)
-        _train_pose(encoder, data["lsd"], out / "lsd", profile, seed, **settings)
-        _train_pose(encoder, data["ssd"], out / "ssd", profile, seed + 1, **settings)
+        _lsd_then_ssd(encoder, data, out, profile, seed, ssd_from_lsd, _recipe(settings))
         train_joint(
             encoder,
             combined(data["lsd"], data["ssd"]),
@@ -234,7 +312,7 @@ class CnnSwitch(Method):
             classifier_weight=classifier_weight,
             profile=profile,
             seed=seed + 2,
-            **settings,
+            **_recipe({**settings, "epochs": classifier_epochs or settings.get("epochs")}),
         )
         return self.write_artifact(
             out, {"encoder": encoder, "networks": ["lsd", "ssd", "classifier"]}
@@ -245,7 +323,8 @@ class CnnSwitch(Method):
         artifact: Path | None,
         *,
         latch: bool = False,
-        calibrate_bias: bool = False,
+        calibrate_bias: bool = True,
+        symmetric: bool = True,
         precision: str = "32-true",
     ) -> CnnPolicy:
         self.read_artifact(artifact)
@@ -260,7 +339,7 @@ class CnnSwitch(Method):
             return logits.argmax(axis=1) == MODE_SSD
 
         policy = SwitchPolicy(
-            nets, decide, bool(latch), calibrate_bias, classifier=str(classifier.run)
+            nets, decide, bool(latch), calibrate_bias, symmetric, classifier=str(classifier.run)
         )
         return policy
 
@@ -297,16 +376,21 @@ class ImplicitSwitch(Method):
             classifier_weight=classifier_weight,
             profile=profile,
             seed=seed,
-            **settings,
+            **_recipe(settings),
         )
         return self.write_artifact(out, {"encoder": encoder, "networks": ["joint"]})
 
     def policy(
-        self, artifact: Path | None, *, calibrate_bias: bool = False, precision: str = "32-true"
+        self,
+        artifact: Path | None,
+        *,
+        calibrate_bias: bool = True,
+        symmetric: bool = True,
+        precision: str = "32-true",
     ) -> CnnPolicy:
         self.read_artifact(artifact)
         nets = _networks(Path(artifact), ["joint"], precision)
         nets["joint"].require("pose", "pose head")
         nets["joint"].require("mode", "auxiliary domain head")
 
-        return ImplicitPolicy(nets, calibrate_bias)
+        return ImplicitPolicy(nets, calibrate_bias, symmetric)

@@ -59,14 +59,22 @@ class Network:
 
 
 class CnnPolicy(Policy):
-    """A policy over named pose networks, with optional bias calibration.
+    """A policy over named networks, with two optional corrections of their pose estimates.
 
-    With ``calibrate_bias``, each network's prediction on the pair (I*, I*) of an episode (the
-    goal itself, whose true pose is zero) is subtracted from its predictions in that episode.
+    ``calibrate_bias``: each network's prediction on the pair (I*, I*) of an episode (the goal
+    itself, whose true pose is zero) is subtracted from its predictions in that episode.
+    ``symmetric``: each estimate is the mean of the network's answer on (I, I*) and the
+    inverse of its answer on (I*, I) (two forwards a step); meant for networks trained with
+    swapped pairs (``swap_fraction``), it halves the part of the error that does not flip with
+    the pair's order.
     """
 
     def __init__(
-        self, networks: dict[str, Network], calibrate_bias: bool = False, **described: Any
+        self,
+        networks: dict[str, Network],
+        calibrate_bias: bool = False,
+        symmetric: bool = False,
+        **described: Any,
     ) -> None:
         sizes = {net.image_size for net in networks.values()}
         if len(sizes) > 1:
@@ -74,6 +82,7 @@ class CnnPolicy(Policy):
         self.networks = networks
         self.image_size = sizes.pop() if sizes else None
         self.calibrate_bias = bool(calibrate_bias)
+        self.symmetric = bool(symmetric)
         self.bias: dict[str, np.ndarray] = {}
         self._described = described
 
@@ -84,18 +93,33 @@ class CnnPolicy(Policy):
                 if "pose" in net.heads:
                     self.bias[name] = net.outputs(references, references)["pose"]
 
+    def outputs(self, name: str, observation: Observation, rows: np.ndarray) -> dict[str, Any]:
+        """Every head of network ``name`` on the active episodes at ``rows``, the pose head
+        corrected as the policy's settings say."""
+        from vsbench.geometry import inverse_label
+
+        net = self.networks[name]
+        current, reference = observation.current[rows], observation.reference[rows]
+        result = net.outputs(current, reference)
+        if "pose" not in result:
+            return result
+        bias = self.bias.get(name)
+        bias = 0.0 if bias is None else bias[observation.episodes[rows]]
+        pose = result["pose"] - bias
+        if self.symmetric:
+            swapped = net.outputs(reference, current)["pose"] - bias
+            pose = 0.5 * (pose + inverse_label(swapped))
+        return {**result, "pose": pose}
+
     def pose(self, name: str, observation: Observation, rows: np.ndarray) -> np.ndarray:
         """Pose estimates of network ``name`` for the active episodes at ``rows``."""
-        pose = self.networks[name].outputs(observation.current[rows], observation.reference[rows])
-        pose = pose["pose"]
-        if name in self.bias:
-            pose = pose - self.bias[name][observation.episodes[rows]]
-        return pose
+        return self.outputs(name, observation, rows)["pose"]
 
     def describe(self) -> dict[str, Any]:
         return {
             "networks": {name: str(net.run) for name, net in self.networks.items()},
             "calibrate_bias": self.calibrate_bias,
+            "symmetric": self.symmetric,
             **self._described,
         }
 

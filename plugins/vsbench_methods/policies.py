@@ -30,9 +30,10 @@ class SwitchPolicy(CnnPolicy):
         decide: Callable[[Observation], np.ndarray],
         latch: bool,
         calibrate_bias: bool = False,
+        symmetric: bool = False,
         **described: Any,
     ) -> None:
-        super().__init__(networks, calibrate_bias, latch=latch, **described)
+        super().__init__(networks, calibrate_bias, symmetric, latch=latch, **described)
         self.decide = decide
         self.latch = latch
         self.switched = np.zeros(0, dtype=bool)
@@ -58,8 +59,5 @@ class ImplicitPolicy(CnnPolicy):
     domain head's answer is only reported as the mode."""
 
     def estimate(self, observation: Observation) -> Estimate:
-        out = self.networks["joint"].outputs(observation.current, observation.reference)
-        pose = out["pose"]
-        if "joint" in self.bias:
-            pose = pose - self.bias["joint"][observation.episodes]
-        return Estimate(pose, out["mode"].argmax(axis=1))
+        out = self.outputs("joint", observation, np.arange(len(observation.episodes)))
+        return Estimate(out["pose"], out["mode"].argmax(axis=1))

@@ -133,3 +133,33 @@ def test_train_and_evaluate_commands(
     assert args.handler(args) == 0
     result = json.loads(capsys.readouterr().out)
     assert result["encoder"] == "ours_resnet18" and result["n"] == 16
+
+
+def test_init_from_starts_from_a_trained_run(trained: tuple[Path, dict], tmp_path: Path) -> None:
+    out, summary = trained
+    # A learning rate too small to learn anything: what the run knows came from init_from.
+    settings = {"profile": "smoke", "epochs": 1, "finetune_epochs": 0, "lr": 1e-12}
+    data = SyntheticPairs(320, SIZE, seed=1)
+    resumed = train(
+        "ours_resnet18", data, tmp_path / "a", init_from=out, progress=False, **settings
+    )
+    fresh = train("ours_resnet18", data, tmp_path / "b", progress=False, **settings)
+    constant = summary["constant_predictor_val"]["rl"]
+    assert resumed["best"]["val_rl"] < 0.5 * constant < fresh["best"]["val_rl"]
+    assert resumed["provenance"]["init_from"] == str(out)
+    assert resumed["input_mean"] == pytest.approx(summary["input_mean"], rel=1e-6)
+
+
+def test_augmentation_is_recorded(tmp_path: Path) -> None:
+    run = train(
+        "single_resnet18",
+        SyntheticPairs(32, SIZE, seed=2),
+        tmp_path,
+        profile="smoke",
+        epochs=1,
+        finetune_epochs=0,
+        swap_fraction=0.5,
+        zero_fraction=0.1,
+        progress=False,
+    )
+    assert run["provenance"]["augmentation"] == {"swap_fraction": 0.5, "zero_fraction": 0.1}

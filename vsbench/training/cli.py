@@ -51,6 +51,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         strategy=args.strategy,
         num_nodes=args.num_nodes,
         progress=not args.quiet,
+        swap_fraction=args.swap_fraction,
+        zero_fraction=args.zero_fraction,
+        init_from=args.init_from,
         **overrides,
     )
     best = summary["best"]
@@ -108,6 +111,19 @@ def add_commands(subparsers: Any) -> None:
     train.add_argument("--loss", choices=["mse", "eq1", "auto"])
     train.add_argument("--num-workers", type=int, help="data loader worker processes")
     train.add_argument("--seed", type=int, default=0)
+    train.add_argument(
+        "--swap-fraction",
+        type=float,
+        default=0.0,
+        help="share of pairs served swapped, with the inverse label (0)",
+    )
+    train.add_argument(
+        "--zero-fraction",
+        type=float,
+        default=0.0,
+        help="share of pairs served as (I*, I*) with label 0 (0)",
+    )
+    train.add_argument("--init-from", help="start from this run folder's weights (same encoder)")
     train.add_argument("--pretrained", help="true, false or a weights file (default: profile's)")
     train.add_argument(
         "--allow-random-init",

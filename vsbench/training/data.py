@@ -33,6 +33,47 @@ class PairSubset:
         return self.dataset[int(self.indices[i])]
 
 
+SSD_DOMAIN = 1  # as datasets store it: 0 = lsd, 1 = ssd
+
+
+class SwappedAndZeroPairs:
+    """Training pairs with two free augmentations, drawn afresh each time a pair is read.
+
+    With probability ``swap`` a pair (I, I*) is served as (I*, I) with the inverse label
+    (``vsbench.geometry.inverse_label``); with probability ``zero`` it is served as (I*, I*)
+    with the label 0. Neither needs a render. Both teach what a servo loop relies on near the
+    goal: zero pose for identical images, and an estimate that flips with the pair's order.
+    ``labels`` stay those of the wrapped pairs (they feed the label statistics).
+    """
+
+    def __init__(self, dataset: Any, swap: float, zero: float, seed: int) -> None:
+        for name, value in (("swap_fraction", swap), ("zero_fraction", zero)):
+            if not 0.0 <= value <= 1.0:
+                raise UsageError(f"{name} must be in [0, 1], got {value!r}")
+        if swap + zero > 1.0:
+            raise UsageError(f"swap_fraction + zero_fraction must be <= 1, got {swap + zero:g}")
+        self.dataset = dataset
+        self.swap = swap
+        self.zero = zero
+        self.labels = dataset.labels
+        self.domains = getattr(dataset, "domains", None)
+        self.rng = np.random.default_rng(np.random.SeedSequence([seed, 7]))
+
+    def __len__(self) -> int:
+        return len(self.dataset)
+
+    def __getitem__(self, i: int) -> tuple[Any, Any, Any, int]:
+        from vsbench.geometry import inverse_label
+
+        current, reference, label, domain = self.dataset[i]
+        draw = self.rng.random()
+        if draw < self.zero:
+            return reference, reference, np.zeros(6, dtype=np.float32), SSD_DOMAIN
+        if draw < self.zero + self.swap:
+            return reference, current, inverse_label(np.asarray(label, dtype=np.float32)), domain
+        return current, reference, label, domain
+
+
 def load_pairs(path: str | Path) -> Any:
     """The dataset stored in folder ``path`` (see ``vsbench.data.dataset``)."""
     path = Path(path)

@@ -62,9 +62,18 @@ def train(
     progress: bool = True,
     heads: Any = ("pose",),
     make_module: Any = None,
+    swap_fraction: float = 0.0,
+    zero_fraction: float = 0.0,
+    init_from: str | Path | None = None,
     **overrides: Any,
 ) -> dict[str, Any]:
     """Train encoder ``encoder`` with a pose head on ``data``; write the run folder ``out``.
+
+    ``swap_fraction`` / ``zero_fraction``: shares of training pairs served swapped (with the
+    inverse label) and as (I*, I*) with label 0 (``SwappedAndZeroPairs``).
+
+    ``init_from``: a run folder of the same encoder and heads whose weights (input
+    normalization included) training starts from, e.g. an LSD regressor fine-tuned on SSD.
 
     ``heads`` and ``make_module(model, settings)`` (a Lightning module; by default
     ``PoseRegression``) let a method train other heads the same way, e.g. a domain classifier.
@@ -84,6 +93,7 @@ def train(
     from vsbench.models.factory import create_model
     from vsbench.training.data import (
         PairSubset,
+        SwappedAndZeroPairs,
         channel_stats,
         image_size,
         make_loader,
@@ -120,9 +130,17 @@ def train(
         val_set, val_name = _dataset(val_data)
     mean, std = channel_stats(train_set, settings.norm_samples, seed)
     label_mean = np.asarray(train_set.labels, dtype=np.float64).mean(0).tolist()
+    if swap_fraction or zero_fraction:
+        train_set = SwappedAndZeroPairs(train_set, swap_fraction, zero_fraction, seed)
 
     model = create_model(encoder, heads, pretrained=pretrained, allow_random_init=allow_random_init)
     model.set_normalization(mean, std)
+    if init_from is not None:
+        from vsbench.models.checkpoint import load_weights
+
+        load_weights(model, init_from)
+        mean = model.input_mean.flatten().tolist()
+        std = model.input_std.flatten().tolist()
     model = model.to(memory_format=torch.channels_last)
     if make_module is None:
         module = PoseRegression(
@@ -137,6 +155,8 @@ def train(
         "precision": precision,
         "seed": seed,
         "profile": settings.to_dict(),
+        "augmentation": {"swap_fraction": swap_fraction, "zero_fraction": zero_fraction},
+        "init_from": None if init_from is None else str(init_from),
         "data": data_name,
         "val_data": val_name,
         "image_size": image_size(train_set),
