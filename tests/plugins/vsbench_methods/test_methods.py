@@ -173,3 +173,91 @@ def test_bias_calibration_zeroes_the_estimate_at_the_goal(artifacts: dict[str, P
 def test_missing_training_data_is_named(tmp_path: Path, data: dict[str, Path]) -> None:
     with pytest.raises(UsageError, match="method comb trains on lsd, ssd data; missing: ssd"):
         _method("comb").fit({"lsd": data["lsd"]}, tmp_path / "comb", encoder=ENCODER)
+
+
+def test_symmetric_estimate_averages_the_pair_and_its_swap(artifacts: dict[str, Path]) -> None:
+    from vsbench.geometry import inverse_label
+    from vsbench.methods import Observation
+
+    rng = np.random.default_rng(1)
+    a = rng.integers(0, 255, (3, SIZE, SIZE, 3), dtype=np.uint8)
+    b = rng.integers(0, 255, (3, SIZE, SIZE, 3), dtype=np.uint8)
+
+    def estimate(symmetric: bool, current: np.ndarray, reference: np.ndarray) -> np.ndarray:
+        policy = _method("lsd_only").policy(
+            artifacts["lsd_only"], calibrate_bias=False, symmetric=symmetric
+        )
+        policy.start(reference)
+        observation = Observation(
+            current, reference, np.arange(3), np.zeros(3), 0, np.zeros((3, 6))
+        )
+        assert policy.describe()["symmetric"] is symmetric
+        return policy.estimate(observation).pose
+
+    expected = 0.5 * (estimate(False, a, b) + inverse_label(estimate(False, b, a)))
+    np.testing.assert_allclose(estimate(True, a, b), expected, atol=1e-9)
+    # Rotations flip exactly with the pair's order.
+    np.testing.assert_allclose(estimate(True, a, b)[:, 3:], -estimate(True, b, a)[:, 3:], atol=1e-9)
+
+
+def test_learned_policies_calibrate_and_symmetrize_by_default(artifacts: dict[str, Path]) -> None:
+    for name in NETWORKS:
+        described = _method(name).policy(artifacts[name]).describe()
+        assert described["calibrate_bias"] and described["symmetric"], name
+
+
+def test_recipes_train_with_swapped_and_zero_pairs(artifacts: dict[str, Path]) -> None:
+    from vsbench_methods.methods import AUGMENTATION
+
+    for name, networks in NETWORKS.items():
+        for network in networks:
+            train = json.loads((artifacts[name] / network / "train.json").read_text())
+            assert train["provenance"]["augmentation"] == AUGMENTATION, (name, network)
+
+
+def test_switches_share_the_regressors_and_fine_tune_ssd_from_lsd(
+    artifacts: dict[str, Path], home: Path
+) -> None:
+    def weights(name: str, network: str) -> bytes:
+        return (artifacts[name] / network / "best.safetensors").read_bytes()
+
+    # One LSD training serves lsd_only and both switches; one SSD training both switches.
+    assert weights("lsd_only", "lsd") == weights("vanilla_switch", "lsd")
+    assert weights("vanilla_switch", "lsd") == weights("cnn_switch", "lsd")
+    assert weights("vanilla_switch", "ssd") == weights("cnn_switch", "ssd")
+    ssd = json.loads((artifacts["cnn_switch"] / "ssd" / "train.json").read_text())
+    assert Path(ssd["provenance"]["init_from"]).name == "lsd"
+    assert (home / "networks").is_dir()
+    assert len([p for p in (home / "networks").iterdir() if (p / "run").is_dir()]) >= 3
+
+
+def test_a_shared_training_runs_once(tmp_path: Path, home: Path) -> None:
+    from vsbench_methods.shared import shared_training
+
+    calls = []
+
+    def train(folder: Path) -> None:
+        calls.append(folder)
+        folder.mkdir(parents=True)
+        (folder / "best.json").write_text("{}")
+
+    identity = {"kind": "test", "n": len(list(tmp_path.iterdir()))}
+    assert shared_training(identity, tmp_path / "a", train) is True
+    assert shared_training(identity, tmp_path / "b", train) is False
+    assert len(calls) == 1 and (tmp_path / "b" / "best.json").is_file()
+
+
+def test_a_killed_shared_training_is_redone(tmp_path: Path, home: Path) -> None:
+    from vsbench_methods.shared import shared_training
+
+    def killed(folder: Path) -> None:
+        folder.mkdir(parents=True)
+        raise KeyboardInterrupt
+
+    identity = {"kind": "test-killed"}
+    with pytest.raises(KeyboardInterrupt):
+        shared_training(identity, tmp_path / "a", killed)
+    trained = shared_training(
+        identity, tmp_path / "b", lambda folder: (folder.mkdir(), (folder / "best.json").touch())
+    )
+    assert trained and (tmp_path / "b" / "best.json").is_file()
