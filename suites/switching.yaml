@@ -36,10 +36,10 @@ cells:
       data:
         ssd: {scene: tabletop, preset: ssd, seed: 1}
       scenarios: [proximal, distal]
-    # On the quick profile, the networks that learn from LSD + SSD (twice the pairs) see them
-    # once: as many samples as the LSD and SSD regressors' two epochs each, so that the suite
-    # fits about an hour of a 2-core CPU.
-    profile_params: {quick: {fit: {epochs: 1}}}
+    # The quick profile trims what the networks beyond the shared LSD regressor see, so that
+    # the suite fits about an hour of a 2-core CPU: the SSD regressor (fine-tuned from the LSD
+    # one) one epoch, the networks that learn from LSD + SSD one epoch of 6,000 of its pairs.
+    profile_params: {quick: {fit: {epochs: 1, max_train_pairs: 6000}}}
   - id: vanilla_switch
     task: servo
     encoder: ours_resnet18
@@ -47,6 +47,7 @@ cells:
     val: null
     test: null
     params: {<<: *switching, method: vanilla_switch}
+    profile_params: {quick: {fit: {ssd_epochs: 1}}}
   - id: cnn_switch
     task: servo
     encoder: ours_resnet18
@@ -54,7 +55,7 @@ cells:
     val: null
     test: null
     params: {<<: *switching, method: cnn_switch}
-    profile_params: {quick: {fit: {classifier_epochs: 1}}}
+    profile_params: {quick: {fit: {ssd_epochs: 1, classifier_epochs: 1, classifier_pairs: 6000}}}
   - id: implicit_switch
     task: servo
     encoder: ours_resnet18
@@ -62,7 +63,7 @@ cells:
     val: null
     test: null
     params: {<<: *switching, method: implicit_switch}
-    profile_params: {quick: {fit: {epochs: 1}}}
+    profile_params: {quick: {fit: {epochs: 1, max_train_pairs: 6000}}}
 
 metrics:
   size_mb: {label: model size, direction: down, format: .2f, unit: MB}

@@ -30,6 +30,10 @@ def _recipe(settings: dict[str, Any]) -> dict[str, Any]:
     return {**AUGMENTATION, **settings}
 
 
+def _without_none(settings: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in settings.items() if v is not None}
+
+
 def _need(method: str, data: dict[str, Path], roles: tuple[str, ...]) -> None:
     missing = [role for role in roles if role not in data]
     if missing:
@@ -89,14 +93,17 @@ def _lsd_then_ssd(
     profile: Any,
     seed: int,
     ssd_from_lsd: bool,
+    ssd_epochs: int | None,
     settings: dict[str, Any],
 ) -> None:
     """The two regressors of a switch: ``lsd/`` on LSD pairs, then ``ssd/`` on SSD pairs,
     fine-tuned from the LSD one when ``ssd_from_lsd`` (from scratch at CPU scale, the SSD
-    regressor barely learns: its small labels carry little signal)."""
+    regressor barely learns: its small labels carry little signal), for ``ssd_epochs``
+    (default: the schedule's)."""
     lsd = _train_pose(encoder, data["lsd"], out / "lsd", profile, seed, **settings)
     start = (out / "lsd", lsd) if ssd_from_lsd else None
-    _train_pose(encoder, data["ssd"], out / "ssd", profile, seed + 1, start, **settings)
+    ssd_settings = _without_none({**settings, "epochs": ssd_epochs or settings.get("epochs")})
+    _train_pose(encoder, data["ssd"], out / "ssd", profile, seed + 1, start, **ssd_settings)
 
 
 def combined(lsd: Path, ssd: Path) -> Path:
@@ -238,11 +245,14 @@ class VanillaSwitch(Method):
         profile: Any = "quick",
         seed: int = 0,
         ssd_from_lsd: bool = True,
+        ssd_epochs: int | None = None,
         **settings: Any,
     ) -> Path:
         _need(self.name, data, self.datasets)
         out = Path(out)
-        _lsd_then_ssd(encoder, data, out, profile, seed, ssd_from_lsd, _recipe(settings))
+        _lsd_then_ssd(
+            encoder, data, out, profile, seed, ssd_from_lsd, ssd_epochs, _recipe(settings)
+        )
         calibration = calibrate_threshold(data["lsd"], data["ssd"])
         return self.write_artifact(
             out, {"encoder": encoder, "networks": ["lsd", "ssd"], "calibration": calibration}
@@ -295,15 +305,20 @@ class CnnSwitch(Method):
         seed: int = 0,
         classifier_weight: float = 1.0,
         classifier_epochs: int | None = None,
+        classifier_pairs: int | None = None,
         ssd_from_lsd: bool = True,
+        ssd_epochs: int | None = None,
         **settings: Any,
     ) -> Path:
-        """``classifier_epochs`` overrides the schedule's epochs for the classifier alone."""
+        """``classifier_epochs`` and ``classifier_pairs`` (``max_train_pairs``) apply to the
+        classifier alone; ``ssd_epochs`` to the SSD regressor alone."""
         from vsbench_methods.joint import train_joint
 
         _need(self.name, data, self.datasets)
         out = Path(out)
-        _lsd_then_ssd(encoder, data, out, profile, seed, ssd_from_lsd, _recipe(settings))
+        _lsd_then_ssd(
+            encoder, data, out, profile, seed, ssd_from_lsd, ssd_epochs, _recipe(settings)
+        )
         train_joint(
             encoder,
             combined(data["lsd"], data["ssd"]),
@@ -312,7 +327,15 @@ class CnnSwitch(Method):
             classifier_weight=classifier_weight,
             profile=profile,
             seed=seed + 2,
-            **_recipe({**settings, "epochs": classifier_epochs or settings.get("epochs")}),
+            **_recipe(
+                _without_none(
+                    {
+                        **settings,
+                        "epochs": classifier_epochs or settings.get("epochs"),
+                        "max_train_pairs": classifier_pairs or settings.get("max_train_pairs"),
+                    }
+                )
+            ),
         )
         return self.write_artifact(
             out, {"encoder": encoder, "networks": ["lsd", "ssd", "classifier"]}

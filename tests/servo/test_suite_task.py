@@ -73,6 +73,25 @@ def test_bad_servo_cells_are_named() -> None:
         "does not train on 'ssd'" in problems(method="oracle", data={"ssd": {"preset": "ssd"}})[0]
     )
     assert check_servo(CellSpec(id="x", task="servo", params={"method": "oracle"})) == []
+    per_profile = CellSpec(
+        id="x", task="servo", params={"method": "oracle"}, profile_params={"quick": {"fits": {}}}
+    )
+    assert "unknown servo param 'fits'" in check_servo(per_profile)[0]
+
+
+def test_profile_params_reach_the_servo_cell(tmp_path: Path) -> None:
+    from vsbench.suites.servo_task import run_servo
+    from vsbench.suites.spec import CellSpec
+
+    cell = CellSpec(
+        id="oracle",
+        task="servo",
+        params={"method": "oracle", "scenarios": ["proximal", "distal"]},
+        profile_params={"smoke": {"scenarios": ["proximal"]}},
+    )
+    stages: list[str] = []
+    run_servo(prepared_cell(cell, tmp_path, {}), stages.append)
+    assert stages == ["train", "servo proximal"]
 
 
 @pytest.mark.parametrize("metric", ["proximal_pe", "distal_re"])

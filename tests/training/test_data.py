@@ -52,3 +52,16 @@ def test_the_same_seed_serves_the_same_pairs() -> None:
 def test_bad_shares_are_usage_errors(swap: float, zero: float, message: str) -> None:
     with pytest.raises(UsageError, match=message):
         SwappedAndZeroPairs(SyntheticPairs(4, 16), swap, zero, seed=0)
+
+
+def test_subsample_picks_a_seeded_subset_of_the_split() -> None:
+    from vsbench.training.data import PairSubset, subsample
+
+    pairs = PairSubset(SyntheticPairs(20, 16, seed=0), np.arange(2, 20))
+    picked = subsample(pairs, 5, seed=0)
+    assert len(picked) == 5 and set(picked.indices) <= set(pairs.indices)
+    assert np.array_equal(picked.indices, subsample(pairs, 5, seed=0).indices)
+    assert not np.array_equal(picked.indices, subsample(pairs, 5, seed=1).indices)
+    assert subsample(pairs, 100, seed=0) is pairs
+    with pytest.raises(UsageError, match="max_train_pairs must be a positive integer, got 0"):
+        subsample(pairs, 0, seed=0)

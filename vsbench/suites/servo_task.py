@@ -35,15 +35,17 @@ DEFAULT_SCENARIOS = ("proximal", "distal")
 PLOTTED_EPISODES = 2
 
 
-def _params(cell: CellSpec) -> dict[str, Any]:
-    unknown = sorted(set(cell.params) - set(PARAMS))
+def _params(cell: CellSpec, profile: str | None = None) -> dict[str, Any]:
+    """The cell's params, with its ``profile_params`` for ``profile`` merged in."""
+    params = cell.params if profile is None else cell.params_for(profile)
+    unknown = sorted(set(params) - set(PARAMS))
     if unknown:
         raise UsageError(
             f"cell {cell.id}: unknown servo param '{unknown[0]}' (allowed: {', '.join(PARAMS)})"
         )
-    if "method" not in cell.params:
+    if "method" not in params:
         raise UsageError(f"cell {cell.id}: a servo cell needs params.method")
-    return dict(cell.params)
+    return dict(params)
 
 
 def check_servo(cell: CellSpec) -> list[str]:
@@ -54,6 +56,8 @@ def check_servo(cell: CellSpec) -> list[str]:
     from vsbench.suites.spec import SuiteDataset
 
     try:
+        for profile in cell.profile_params:
+            _params(cell, profile)
         params = _params(cell)
         method = plugins.get("method", params["method"]).obj
         for scenario in params.get("scenarios", DEFAULT_SCENARIOS):
@@ -109,7 +113,7 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
     from vsbench.servo.runner import run_episodes
 
     cell, profile = prepared.cell, prepared.profile
-    params = _params(cell)
+    params = _params(cell, profile.name)
     method = plugins.get("method", params["method"]).obj()
     settings = ServoSettings(**{**params.get("servo", {}), "steps": profile.steps})
     artifact = prepared.folder / "artifact"

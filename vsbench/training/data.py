@@ -96,6 +96,16 @@ def split_train_val(dataset: Any, fraction: float, seed: int) -> tuple[PairSubse
     return PairSubset(dataset, np.sort(order[n_val:])), PairSubset(dataset, np.sort(order[:n_val]))
 
 
+def subsample(pairs: PairSubset, n: int, seed: int) -> PairSubset:
+    """A seeded random ``n`` of ``pairs`` (all of them where there are no more than ``n``)."""
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise UsageError(f"max_train_pairs must be a positive integer, got {n!r}")
+    if n >= len(pairs):
+        return pairs
+    picks = np.random.default_rng(np.random.SeedSequence([seed, 8])).choice(len(pairs), n, False)
+    return PairSubset(pairs.dataset, np.sort(pairs.indices[picks]))
+
+
 def channel_stats(dataset: Any, max_pairs: int, seed: int) -> tuple[list[float], list[float]]:
     """Per-channel mean and std in [0, 1] over both images of up to ``max_pairs`` pairs."""
     n = len(dataset)

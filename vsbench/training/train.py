@@ -65,12 +65,16 @@ def train(
     swap_fraction: float = 0.0,
     zero_fraction: float = 0.0,
     init_from: str | Path | None = None,
+    max_train_pairs: int | None = None,
     **overrides: Any,
 ) -> dict[str, Any]:
     """Train encoder ``encoder`` with a pose head on ``data``; write the run folder ``out``.
 
     ``swap_fraction`` / ``zero_fraction``: shares of training pairs served swapped (with the
     inverse label) and as (I*, I*) with label 0 (``SwappedAndZeroPairs``).
+
+    ``max_train_pairs``: train on a seeded random subset of this many training pairs (where a
+    profile cannot afford them all; validation is unchanged).
 
     ``init_from``: a run folder of the same encoder and heads whose weights (input
     normalization included) training starts from, e.g. an LSD regressor fine-tuned on SSD.
@@ -98,6 +102,7 @@ def train(
         image_size,
         make_loader,
         split_train_val,
+        subsample,
     )
     from vsbench.training.module import BestAndFinetune, PoseRegression, Throughput
 
@@ -128,6 +133,8 @@ def train(
     else:
         train_set = PairSubset(dataset, np.arange(len(dataset)))
         val_set, val_name = _dataset(val_data)
+    if max_train_pairs is not None:
+        train_set = subsample(train_set, max_train_pairs, seed)
     mean, std = channel_stats(train_set, settings.norm_samples, seed)
     label_mean = np.asarray(train_set.labels, dtype=np.float64).mean(0).tolist()
     if swap_fraction or zero_fraction:
@@ -156,6 +163,7 @@ def train(
         "seed": seed,
         "profile": settings.to_dict(),
         "augmentation": {"swap_fraction": swap_fraction, "zero_fraction": zero_fraction},
+        "max_train_pairs": max_train_pairs,
         "init_from": None if init_from is None else str(init_from),
         "data": data_name,
         "val_data": val_name,
