@@ -54,6 +54,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         swap_fraction=args.swap_fraction,
         zero_fraction=args.zero_fraction,
         init_from=args.init_from,
+        max_train_pairs=args.max_train_pairs,
         **overrides,
     )
     best = summary["best"]
@@ -124,6 +125,9 @@ def add_commands(subparsers: Any) -> None:
         help="share of pairs served as (I*, I*) with label 0 (0)",
     )
     train.add_argument("--init-from", help="start from this run folder's weights (same encoder)")
+    train.add_argument(
+        "--max-train-pairs", type=int, help="train on a seeded random subset of this many pairs"
+    )
     train.add_argument("--pretrained", help="true, false or a weights file (default: profile's)")
     train.add_argument(
         "--allow-random-init",

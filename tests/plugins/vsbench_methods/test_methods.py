@@ -261,3 +261,25 @@ def test_a_killed_shared_training_is_redone(tmp_path: Path, home: Path) -> None:
         identity, tmp_path / "b", lambda folder: (folder.mkdir(), (folder / "best.json").touch())
     )
     assert trained and (tmp_path / "b" / "best.json").is_file()
+
+
+def test_cnn_switch_trims_its_classifier_and_ssd_regressor(
+    tmp_path: Path, data: dict[str, Path]
+) -> None:
+    artifact = _method("cnn_switch").fit(
+        data,
+        tmp_path / "cnn_switch",
+        encoder=ENCODER,
+        profile="smoke",
+        seed=0,
+        classifier_pairs=8,
+        ssd_epochs=2,
+        **FAST,
+    )
+
+    def provenance(network: str) -> dict:
+        return json.loads((artifact / network / "train.json").read_text())
+
+    assert provenance("classifier")["provenance"]["max_train_pairs"] == 8
+    assert provenance("classifier")["provenance"]["train_pairs"] == 8
+    assert len(provenance("ssd")["history"]) == 2 and len(provenance("lsd")["history"]) == 1
