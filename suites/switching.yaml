@@ -81,6 +81,8 @@ columns:
   - proximal_pe
   - proximal_re
   - proximal_converged
+  - proximal_pe_median
+  - proximal_closer
   - distal_pe
   - distal_re
   - distal_converged
