@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from vsbench.errors import UsageError
+from vsbench.geometry import inverse_label
 from vsbench.methods import Estimate, Observation, Policy
 
 
@@ -96,8 +97,6 @@ class CnnPolicy(Policy):
     def outputs(self, name: str, observation: Observation, rows: np.ndarray) -> dict[str, Any]:
         """Every head of network ``name`` on the active episodes at ``rows``, the pose head
         corrected as the policy's settings say."""
-        from vsbench.geometry import inverse_label
-
         net = self.networks[name]
         current, reference = observation.current[rows], observation.reference[rows]
         result = net.outputs(current, reference)

@@ -14,6 +14,8 @@ import numpy as np
 import torch
 
 from vsbench.errors import UsageError
+from vsbench.geometry import inverse_label
+from vsbench.methods import MODE_SSD
 
 
 class PairSubset:
@@ -31,9 +33,6 @@ class PairSubset:
 
     def __getitem__(self, i: int) -> tuple[Any, Any, Any, int]:
         return self.dataset[int(self.indices[i])]
-
-
-SSD_DOMAIN = 1  # as datasets store it: 0 = lsd, 1 = ssd
 
 
 class SwappedAndZeroPairs:
@@ -63,12 +62,10 @@ class SwappedAndZeroPairs:
         return len(self.dataset)
 
     def __getitem__(self, i: int) -> tuple[Any, Any, Any, int]:
-        from vsbench.geometry import inverse_label
-
         current, reference, label, domain = self.dataset[i]
         draw = self.rng.random()
         if draw < self.zero:
-            return reference, reference, np.zeros(6, dtype=np.float32), SSD_DOMAIN
+            return reference, reference, np.zeros(6, dtype=np.float32), MODE_SSD
         if draw < self.zero + self.swap:
             return reference, current, inverse_label(np.asarray(label, dtype=np.float32)), domain
         return current, reference, label, domain
