@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -72,6 +74,22 @@ def test_same_seed_same_bytes_whatever_the_worker_count(
     assert _tree_bytes(two) == _tree_bytes(datasets["lsd"])
     other_seed = make_spec(preset="lsd", n=10, size=SIZE, seed=1, shard_size=4)
     assert other_seed.key != spec.key
+
+
+def test_workers_from_a_script_without_a_main_guard_fail_instead_of_hanging(
+    tmp_path: Path,
+) -> None:
+    script = tmp_path / "unguarded.py"
+    script.write_text(
+        "from vsbench.data.generate import generate_dataset, make_spec\n"
+        f"spec = make_spec(preset='lsd', n=4, size={SIZE}, seed=0, shard_size=2)\n"
+        f"generate_dataset(spec, {str(tmp_path / 'out')!r}, workers=2, progress=False)\n"
+    )
+    done = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=240
+    )
+    assert done.returncode != 0
+    assert "__main__" in done.stderr.splitlines()[-1]
 
 
 def test_cache_generates_once(monkeypatch: pytest.MonkeyPatch, private_home: Path) -> None:

@@ -347,6 +347,12 @@ def _prepare(folder: Path, spec: DatasetSpec) -> dict[str, Any] | None:
     return None
 
 
+MAIN_GUARD = (
+    "a script that calls generate_dataset with workers > 1 must do so under "
+    '`if __name__ == "__main__":`'
+)
+
+
 def generate_dataset(
     spec: DatasetSpec,
     out: str | Path | None = None,
@@ -361,6 +367,11 @@ def generate_dataset(
     nothing in it is changed.
     """
     workers = _positive_int("workers", workers)
+    if getattr(multiprocessing.current_process(), "_inheriting", False):
+        # A spawned worker is importing a script that calls us at module level: it would
+        # wait forever on the lock its parent holds. multiprocessing's own check uses the
+        # same flag.
+        raise VsbenchError(MAIN_GUARD)
     cache = cached_path(spec)
     folder = Path(out) if out is not None else cache
     manifest = _prepare(folder, spec)
@@ -445,33 +456,40 @@ def _run_pool(
     workers: int,
     advance: Any,
 ) -> dict[int, dict[str, Any]]:
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
     # spawn, not fork: a forked child would inherit the parent's GL and thread state.
+    # An executor, not multiprocessing.Pool: a Pool replaces a worker that dies at start-up
+    # and waits forever, the executor reports it.
     context = multiprocessing.get_context("spawn")
     queue = context.Queue()
     results: dict[int, dict[str, Any]] = {}
-    failures: list[BaseException] = []
-    with context.Pool(min(workers, len(todo)), _init_worker, (queue,)) as pool:
+    executor = ProcessPoolExecutor(
+        min(workers, len(todo)), mp_context=context, initializer=_init_worker, initargs=(queue,)
+    )
+    try:
+        pending = {}
         for i in todo:
             start, stop = spec.shard_bounds(i)
-            pool.apply_async(
-                _make_shard,
-                (spec, i, offsets[start:stop], str(folder)),
-                callback=lambda record, i=i: results.__setitem__(i, record),
-                error_callback=failures.append,
-            )
-        pool.close()
-        while len(results) < len(todo) and not failures:
-            with contextlib.suppress(Exception):
-                advance(queue.get(timeout=0.2))
-        if failures:
-            pool.terminate()
-            error = failures[0]
-            if isinstance(error, VsbenchError):
-                raise error
-            raise VsbenchError(
-                f"a generation worker failed: {type(error).__name__}: {error}"
-            ) from error
-        pool.join()
+            future = executor.submit(_make_shard, spec, i, offsets[start:stop], str(folder))
+            pending[future] = i
+        while pending:
+            finished, _ = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+            while not queue.empty():
+                advance(queue.get())
+            for future in finished:
+                results[pending.pop(future)] = future.result()
+    except BrokenProcessPool as error:
+        raise VsbenchError(f"a generation worker died; {MAIN_GUARD}") from error
+    except VsbenchError:
+        raise
+    except Exception as error:
+        raise VsbenchError(
+            f"a generation worker failed: {type(error).__name__}: {error}"
+        ) from error
+    finally:
+        executor.shutdown(wait=True, cancel_futures=True)
     while not queue.empty():
         advance(queue.get())
     return results
