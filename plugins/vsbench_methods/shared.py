@@ -48,5 +48,16 @@ def shared_training(identity: dict[str, Any], out: Path, train: Callable[[Path],
             shutil.rmtree(done, ignore_errors=True)
             partial.rename(done)
             trained = True
-    shutil.copytree(done, out)
+    _replace_with_copy(done, out)
     return trained
+
+
+def _replace_with_copy(source: Path, out: Path) -> None:
+    """Copy ``source`` to ``out``, replacing what a previous fit left there; ``out`` holds
+    either the old files or the whole new copy, never a mix."""
+    out = Path(out)
+    staged = out.with_name(out.name + ".partial")
+    shutil.rmtree(staged, ignore_errors=True)
+    shutil.copytree(source, staged)
+    shutil.rmtree(out, ignore_errors=True)
+    staged.rename(out)

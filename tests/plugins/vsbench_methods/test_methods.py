@@ -247,6 +247,21 @@ def test_a_shared_training_runs_once(tmp_path: Path, home: Path) -> None:
     assert len(calls) == 1 and (tmp_path / "b" / "best.json").is_file()
 
 
+def test_a_shared_training_replaces_a_previous_copy(tmp_path: Path, home: Path) -> None:
+    from vsbench_methods.shared import shared_training
+
+    def train(folder: Path) -> None:
+        folder.mkdir(parents=True)
+        (folder / "best.json").write_text("{}")
+
+    stale = tmp_path / "a"
+    stale.mkdir()
+    (stale / "stale.txt").write_text("from an earlier fit")
+    shared_training({"kind": "test-refit"}, stale, train)
+    assert sorted(p.name for p in stale.iterdir()) == ["best.json"]
+    assert not (tmp_path / "a.partial").exists()
+
+
 def test_a_killed_shared_training_is_redone(tmp_path: Path, home: Path) -> None:
     from vsbench_methods.shared import shared_training
 
