@@ -24,6 +24,9 @@ cells:
     val: null
     test: null
     params: {method: lsd_only, scenarios: [proximal, distal]}
+    # The quick profile's 2 epochs learn the pose offline but servo to a median 3 cm; the LSD
+    # regressor (shared by lsd_only and both switches) gets 4 (docs/servo.md, measured).
+    profile_params: {quick: {fit: {epochs: 4}}}
   - id: comb
     task: servo
     encoder: ours_resnet18
@@ -36,10 +39,10 @@ cells:
       data:
         ssd: {scene: tabletop, preset: ssd, seed: 1}
       scenarios: [proximal, distal]
-    # The quick profile trims what the networks beyond the shared LSD regressor see, so that
-    # the suite fits about an hour of a 2-core CPU: the SSD regressor (fine-tuned from the LSD
-    # one) one epoch, the networks that learn from LSD + SSD one epoch of 6,000 of its pairs.
-    profile_params: {quick: {fit: {epochs: 1, max_train_pairs: 6000}}}
+    # On the quick profile the networks that learn from LSD + SSD see as many samples as the
+    # LSD regressor (2 epochs of 24,000 pairs against 4 of 12,000); the SSD regressor of the
+    # switches, fine-tuned from the LSD one, and cnn_switch's classifier get one epoch.
+    profile_params: {quick: {fit: {epochs: 2}}}
   - id: vanilla_switch
     task: servo
     encoder: ours_resnet18
@@ -47,7 +50,7 @@ cells:
     val: null
     test: null
     params: {<<: *switching, method: vanilla_switch}
-    profile_params: {quick: {fit: {ssd_epochs: 1}}}
+    profile_params: {quick: {fit: {epochs: 4, ssd_epochs: 1}}}
   - id: cnn_switch
     task: servo
     encoder: ours_resnet18
@@ -55,7 +58,8 @@ cells:
     val: null
     test: null
     params: {<<: *switching, method: cnn_switch}
-    profile_params: {quick: {fit: {ssd_epochs: 1, classifier_epochs: 1, classifier_pairs: 6000}}}
+    profile_params:
+      quick: {fit: {epochs: 4, ssd_epochs: 1, classifier_epochs: 1, classifier_pairs: 6000}}
   - id: implicit_switch
     task: servo
     encoder: ours_resnet18
@@ -63,7 +67,7 @@ cells:
     val: null
     test: null
     params: {<<: *switching, method: implicit_switch}
-    profile_params: {quick: {fit: {epochs: 1, max_train_pairs: 6000}}}
+    profile_params: {quick: {fit: {epochs: 2}}}
 
 metrics:
   size_mb: {label: model size, direction: down, format: .2f, unit: MB}
