@@ -481,7 +481,10 @@ def _run_pool(
             for future in finished:
                 results[pending.pop(future)] = future.result()
     except BrokenProcessPool as error:
-        raise VsbenchError(f"a generation worker died; {MAIN_GUARD}") from error
+        raise VsbenchError(
+            "a generation worker died (killed, out of memory, or started by a script without "
+            '`if __name__ == "__main__":`)'
+        ) from error
     except VsbenchError:
         raise
     except Exception as error:
