@@ -347,10 +347,7 @@ def _prepare(folder: Path, spec: DatasetSpec) -> dict[str, Any] | None:
     return None
 
 
-MAIN_GUARD = (
-    "a script that calls generate_dataset with workers > 1 must do so under "
-    '`if __name__ == "__main__":`'
-)
+MAIN_GUARD = '`if __name__ == "__main__":`'
 
 
 def generate_dataset(
@@ -371,7 +368,9 @@ def generate_dataset(
         # A spawned worker is importing a script that calls us at module level: it would
         # wait forever on the lock its parent holds. multiprocessing's own check uses the
         # same flag.
-        raise VsbenchError(MAIN_GUARD)
+        raise VsbenchError(
+            f"a script that calls generate_dataset with workers > 1 must do so under {MAIN_GUARD}"
+        )
     cache = cached_path(spec)
     folder = Path(out) if out is not None else cache
     manifest = _prepare(folder, spec)
@@ -483,7 +482,7 @@ def _run_pool(
     except BrokenProcessPool as error:
         raise VsbenchError(
             "a generation worker died (killed, out of memory, or started by a script without "
-            '`if __name__ == "__main__":`)'
+            f"{MAIN_GUARD})"
         ) from error
     except VsbenchError:
         raise
