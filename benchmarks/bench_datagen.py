@@ -27,7 +27,7 @@ import numpy as np
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from vsbench.data.generate import generate_dataset, make_spec  # noqa: E402
-from vsbench.scenes import offset_pose, sample_offsets  # noqa: E402
+from vsbench.offsets import offset_pose, sample_offsets  # noqa: E402
 
 
 def raw_renders_per_s(size: int, pairs: int) -> float:

@@ -19,7 +19,7 @@ import time
 import torch
 
 from vsbench.losses import MseLoss
-from vsbench.models import create_model
+from vsbench.models.factory import create_model
 from vsbench.models.modules import images_to_input
 from vsbench.training.data import SyntheticPairs, channel_stats, make_loader, split_train_val
 from vsbench.training.train import resolve_precision, train
@@ -34,7 +34,6 @@ def lightning_path(data: SyntheticPairs, args: argparse.Namespace, precision: st
             ENCODER,
             data,
             out,
-            profile="quick",
             epochs=args.epochs,
             finetune_epochs=0,
             batch_size=args.batch_size,
@@ -45,7 +44,7 @@ def lightning_path(data: SyntheticPairs, args: argparse.Namespace, precision: st
             progress=False,
             seed=args.seed,
         )
-    return summary["train_samples_per_s"]
+    return summary.train_samples_per_s
 
 
 def bare_loop(data: SyntheticPairs, args: argparse.Namespace, precision: str) -> float:

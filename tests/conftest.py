@@ -50,3 +50,27 @@ def fixture_plugin_on_path(monkeypatch: pytest.MonkeyPatch, fresh_plugins: None)
     monkeypatch.syspath_prepend(str(PLUGIN_PATH))
     monkeypatch.setenv("PYTHONPATH", str(PLUGIN_PATH))
     return PLUGIN_PATH
+
+
+@pytest.fixture(scope="session")
+def datasets(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Path]]:
+    """An LSD set of 10 pairs in 3 shards and an SSD set of 4 pairs, both 32²."""
+    from vsbench.data.generate import generate_dataset, make_spec
+
+    size = 32
+
+    root = tmp_path_factory.mktemp("datasets")
+    previous = os.environ.get("VSBENCH_HOME")
+    os.environ["VSBENCH_HOME"] = str(root / "home")
+    try:
+        lsd = make_spec(preset="lsd", n=10, size=size, seed=0, shard_size=4)
+        ssd = make_spec(preset="ssd", n=4, size=size, seed=1, shard_size=4)
+        yield {
+            "lsd": generate_dataset(lsd, root / "lsd", progress=False),
+            "ssd": generate_dataset(ssd, root / "ssd", progress=False),
+        }
+    finally:
+        if previous is None:
+            os.environ.pop("VSBENCH_HOME", None)
+        else:
+            os.environ["VSBENCH_HOME"] = previous

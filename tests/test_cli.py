@@ -53,7 +53,7 @@ def test_plugins_list_json_has_every_kind_field(capsys):
     assert main(["plugins", "list", "--json"]) == 0
     listing = json.loads(capsys.readouterr().out)
     assert set(listing) == {"entries", "plugins", "blocked"}
-    assert "core" in listing["plugins"]
+    assert "builtin" in listing["plugins"]
     for row in listing["entries"]:
         assert set(row) == {"kind", "name", "plugin", "description"}
 
@@ -62,7 +62,7 @@ def test_plugins_list_table_names_loaded_plugins(capsys):
     assert main(["plugins", "list"]) == 0
     out = capsys.readouterr().out
     assert "kind" in out and "plugin" in out
-    assert "core (vsbench.builtins)" in out
+    assert "builtin (vsbench_builtin)" in out
 
 
 def test_plugins_show_prints_doc_and_parameters(add_plugin, capsys):

@@ -15,26 +15,16 @@ from scipy.spatial.transform import Rotation
 
 from vsbench.geometry import (
     integrate_twist,
-    integrate_twist_torch,
     inverse_label,
     make_pose,
-    make_pose_torch,
     matrix_to_theta_u,
-    matrix_to_theta_u_torch,
     pbvs_velocity,
-    pbvs_velocity_torch,
     pose_from_label,
-    pose_from_label_torch,
     relative_pose_label,
-    relative_pose_label_torch,
     se3_compose,
-    se3_compose_torch,
     se3_exp,
-    se3_exp_torch,
     se3_inverse,
-    se3_inverse_torch,
     se3_log,
-    se3_log_torch,
     skew,
     theta_u_to_matrix,
     theta_u_to_matrix_torch,
@@ -364,67 +354,28 @@ def test_closed_loop_with_exact_poses_converges_monotonically() -> None:
 # ---------------------------------------------------------------------------------------------
 
 
-def test_torch_matches_numpy_in_float64() -> None:
-    rng = np.random.default_rng(6)
-    n = 60
-    tu = random_batch(rng, n)
-    rho = rng.normal(size=(n, 3))
-    xi = np.concatenate([rho, tu], axis=1)
-    T_a, T_b = se3_exp(xi), se3_exp(np.roll(xi, 7, axis=0))
-    v, w = rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
-    labels = relative_pose_label(T_a, T_b)
-    tt = torch.from_numpy
-
-    def check(got: torch.Tensor, expected: np.ndarray, atol: float = 1e-12) -> None:
-        assert got.dtype == torch.float64
-        np.testing.assert_allclose(got.numpy(), expected, atol=atol, rtol=0)
-
-    R = theta_u_to_matrix(tu)
-    check(theta_u_to_matrix_torch(tt(tu)), R)
-    check(matrix_to_theta_u_torch(tt(R)), matrix_to_theta_u(R))
-    check(se3_exp_torch(tt(xi)), se3_exp(xi))
-    check(se3_log_torch(tt(T_a)), se3_log(T_a))
-    check(se3_inverse_torch(tt(T_a)), se3_inverse(T_a))
-    check(se3_compose_torch(tt(T_a), tt(T_b)), se3_compose(T_a, T_b))
-    check(make_pose_torch(tt(R), tt(rho)), make_pose(R, rho))
-    check(relative_pose_label_torch(tt(T_a), tt(T_b)), labels, atol=1e-6)
-    labels64 = labels.astype(np.float64)
-    check(pose_from_label_torch(tt(labels64)), pose_from_label(labels64))
-    check(integrate_twist_torch(tt(T_a), tt(v), tt(w), 0.1), integrate_twist(T_a, v, w, 0.1))
-    v_t, w_t = pbvs_velocity_torch(tt(labels64), 1.5)
-    v_n, w_n = pbvs_velocity(labels64, 1.5)
-    check(v_t, v_n)
-    check(w_t, w_n)
+def test_torch_rotation_matches_numpy_in_float64() -> None:
+    tu = random_batch(np.random.default_rng(6), 60)
+    got = theta_u_to_matrix_torch(torch.from_numpy(tu))
+    assert got.dtype == torch.float64
+    np.testing.assert_allclose(got.numpy(), theta_u_to_matrix(tu), atol=1e-12, rtol=0)
 
 
-def test_torch_keeps_float32() -> None:
+def test_torch_rotation_keeps_float32() -> None:
     tu = torch.tensor([[0.0, 0.0, 0.0], [0.1, -0.2, 0.3], [0.0, 0.0, float(np.pi)]])
     R = theta_u_to_matrix_torch(tu)
     assert R.dtype == torch.float32
-    back = matrix_to_theta_u_torch(R)
-    assert back.dtype == torch.float32
-    np.testing.assert_allclose(back.numpy(), tu.numpy(), atol=1e-5)
+    np.testing.assert_allclose(R.numpy(), theta_u_to_matrix(tu.numpy()), atol=1e-6)
 
 
 @pytest.mark.parametrize(
     "point",
-    [np.zeros(6), np.array([0.1, -0.2, 0.3, 0.2, -0.1, 0.3]), np.array([0, 0, 0, 3.1, 0, 0])],
+    [np.zeros(3), np.array([0.2, -0.1, 0.3]), np.array([3.1, 0, 0])],
     ids=["identity", "generic", "near_pi"],
 )
-def test_torch_gradients_are_finite_and_correct(point: np.ndarray) -> None:
-    xi = torch.tensor(point, dtype=torch.float64, requires_grad=True)
-    assert torch.autograd.gradcheck(se3_exp_torch, (xi,))
-    assert torch.autograd.gradcheck(lambda x: se3_log_torch(se3_exp_torch(x)), (xi,))
-    assert torch.autograd.gradcheck(
-        lambda x: relative_pose_label_torch(torch.eye(4, dtype=x.dtype), se3_exp_torch(x)), (xi,)
-    )
-
-
-def test_torch_gradient_of_the_label_at_the_identity_is_finite() -> None:
-    T = torch.eye(4, dtype=torch.float64, requires_grad=True)
-    relative_pose_label_torch(torch.eye(4, dtype=torch.float64), T).sum().backward()
-    assert T.grad is not None
-    assert torch.isfinite(T.grad).all()
+def test_torch_rotation_gradients_are_finite_and_correct(point: np.ndarray) -> None:
+    tu = torch.tensor(point, dtype=torch.float64, requires_grad=True)
+    assert torch.autograd.gradcheck(theta_u_to_matrix_torch, (tu,))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -454,9 +405,8 @@ def test_torch_gradient_of_the_label_at_the_identity_is_finite() -> None:
         (lambda: pbvs_velocity(np.zeros(3), 1.0), r"label must have shape .*\(3,\)"),
         (lambda: pose_from_label(np.zeros(7)), r"label must have shape .*\(7,\)"),
         (lambda: make_pose(np.eye(3), np.zeros(4)), r"t must have shape .*\(4,\)"),
-        (lambda: se3_exp_torch(torch.zeros(5)), r"xi must have shape .*got shape \(5,\)"),
-        (lambda: matrix_to_theta_u_torch(torch.zeros(4, 4)), r"R must have .*\(4, 4\)"),
-        (lambda: se3_exp_torch(np.zeros(6)), r"xi must be a torch.Tensor"),
+        (lambda: theta_u_to_matrix_torch(torch.zeros(5)), r"tu must have shape .*\(5,\)"),
+        (lambda: theta_u_to_matrix_torch(np.zeros(3)), r"tu must be a torch.Tensor"),
     ],
 )
 def test_wrong_shapes_name_the_argument_and_shape(call, message: str) -> None:

@@ -27,8 +27,8 @@ def backbone_plugin(name: str, cls: type = Little) -> types.SimpleNamespace:
 
 def test_builtins_load_through_entry_points(fresh_plugins):
     found = plugins.registries()
-    assert found.plugins["core"] == "vsbench.builtins"
-    assert {"core", "backbones", "mujoco"} <= set(found.plugins)
+    assert found.plugins["builtin"] == "vsbench_builtin"
+    assert {"builtin", "backbones", "methods", "mujoco"} <= set(found.plugins)
 
 
 def test_fixture_plugin_is_discovered_through_entry_points(fixture_plugin_on_path, monkeypatch):

@@ -7,16 +7,16 @@ import pytest
 
 from vsbench.errors import UsageError
 from vsbench.geometry import relative_pose_label
-from vsbench.scenes import (
+from vsbench.offsets import (
     AXES,
     PRESETS,
     OffsetRanges,
-    Randomization,
     offset_pose,
     parse_range,
     resolve_ranges,
     sample_offsets,
 )
+from vsbench.scenes import Randomization
 
 # The paper's tables: (X,Y translation, Z translation, X,Y rotation, Z rotation) upper limits.
 PAPER = {

@@ -3,14 +3,26 @@
 from __future__ import annotations
 
 import argparse
-import inspect
-import json
+import importlib
+import os
+import signal
 import sys
 from collections.abc import Callable, Sequence
-from typing import Any
 
 from vsbench import __version__
 from vsbench.errors import UsageError, VsbenchError
+
+# The command groups, in the order of ``vsbench --help``; each is a module of vsbench.commands.
+COMMAND_GROUPS = (
+    "plugins",
+    "doctor",
+    "data",
+    "models",
+    "training",
+    "servo",
+    "suites",
+    "leaderboard",
+)
 
 
 class Parser(argparse.ArgumentParser):
@@ -23,163 +35,13 @@ class Parser(argparse.ArgumentParser):
 Handler = Callable[[argparse.Namespace], int]
 
 
-def _print_json(data: Any) -> None:
-    print(json.dumps(data, indent=2, default=str))
-
-
-def _entry_row(entry: Any) -> dict[str, str]:
-    return {
-        "kind": entry.kind,
-        "name": entry.name,
-        "plugin": entry.plugin,
-        "description": entry.description,
-    }
-
-
-def cmd_plugins_list(args: argparse.Namespace) -> int:
-    from rich.console import Console
-    from rich.table import Table
-
-    from vsbench import plugins
-    from vsbench.registry import check_kind
-
-    found = plugins.registries()
-    kinds = [check_kind(args.kind, found.kinds)] if args.kind else found.kinds
-    rows = [_entry_row(e) for kind in kinds for e in found[kind].entries(args.pattern)]
-    if args.json:
-        _print_json({"entries": rows, "plugins": found.plugins, "blocked": found.blocked})
-        return 0
-    table = Table("kind", "name", "plugin", "description", box=None, pad_edge=False)
-    for row in rows:
-        table.add_row(row["kind"], row["name"], row["plugin"], row["description"])
-    console = Console(width=max(Console().width, 120))
-    console.print(table)
-    loaded = ", ".join(f"{name} ({origin})" for name, origin in found.plugins.items())
-    console.print(f"\nplugins: {loaded or 'none'}", highlight=False)
-    if found.blocked:
-        blocked = ", ".join(found.blocked)
-        console.print(f"blocked by VSBENCH_DISABLE_PLUGINS: {blocked}", highlight=False)
-    return 0
-
-
-def _parameters(cls: type) -> list[dict[str, str]]:
-    signature = inspect.signature(cls.__init__)
-    params = []
-    for name, param in list(signature.parameters.items())[1:]:
-        if param.kind in (param.VAR_POSITIONAL, param.VAR_KEYWORD):
-            continue
-        default = "" if param.default is param.empty else repr(param.default)
-        annotation = (
-            "" if param.annotation is param.empty else inspect.formatannotation(param.annotation)
-        )
-        params.append({"name": name, "type": annotation, "default": default})
-    return params
-
-
-def _describe(entry: Any) -> dict[str, Any]:
-    if entry.kind == "encoder":
-        return {
-            "kind": "encoder",
-            "name": entry.name,
-            "plugin": entry.plugin,
-            "description": entry.description,
-            "parts": [_describe(entry.fusion), _describe(entry.backbone)],
-        }
-    return {
-        "kind": entry.kind,
-        "name": entry.name,
-        "plugin": entry.plugin,
-        "class": f"{entry.obj.__module__}.{entry.obj.__qualname__}",
-        "doc": inspect.getdoc(entry.obj) or "",
-        "parameters": _parameters(entry.obj),
-    }
-
-
-def _print_description(info: dict[str, Any], indent: str = "") -> None:
-    print(f"{indent}{info['kind']} {info['name']}  (plugin {info['plugin']})")
-    if "parts" in info:
-        print(f"{indent}{info['description']}")
-        for part in info["parts"]:
-            print()
-            _print_description(part, indent + "  ")
-        return
-    print(f"{indent}class: {info['class']}")
-    for line in info["doc"].splitlines():
-        print(f"{indent}  {line}" if line else "")
-    if info["parameters"]:
-        print(f"{indent}parameters:")
-        for p in info["parameters"]:
-            kind = f": {p['type']}" if p["type"] else ""
-            default = f" = {p['default']}" if p["default"] else ""
-            print(f"{indent}  {p['name']}{kind}{default}")
-
-
-def cmd_plugins_show(args: argparse.Namespace) -> int:
-    from vsbench import plugins
-    from vsbench.registry import check_kind
-
-    found = plugins.registries()
-    entry = found[check_kind(args.kind, found.kinds)].get(args.name)
-    info = _describe(entry)
-    if args.json:
-        _print_json(info)
-    else:
-        _print_description(info)
-    return 0
-
-
-def cmd_doctor(args: argparse.Namespace) -> int:
-    from vsbench import doctor
-
-    checks = doctor.run_checks()
-    if args.json:
-        _print_json([check.__dict__ for check in checks])
-    else:
-        for check in checks:
-            mark = {"ok": "ok  ", "warn": "warn", "fail": "FAIL"}[check.status]
-            print(f"[{mark}] {check.name}: {check.detail}")
-    return 1 if any(check.status == "fail" for check in checks) else 0
-
-
 def build_parser() -> Parser:
     parser = Parser(prog="vsbench", description=__doc__)
     parser.add_argument("--version", action="version", version=f"vsbench {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
-
-    plugins_parser = commands.add_parser("plugins", help="list and inspect registered plugins")
-    plugin_commands = plugins_parser.add_subparsers(dest="plugins_command", required=True)
-    listing = plugin_commands.add_parser("list", help="every registered thing, by kind")
-    listing.add_argument("pattern", nargs="?", default="*", help="wildcard, e.g. 'ours_*'")
-    listing.add_argument("--kind", help="only this kind (backbone, encoder, scene, ...)")
-    listing.add_argument("--json", action="store_true", help="machine-readable output")
-    listing.set_defaults(handler=cmd_plugins_list)
-    show = plugin_commands.add_parser("show", help="one registered thing in full")
-    show.add_argument("kind")
-    show.add_argument("name")
-    show.add_argument("--json", action="store_true", help="machine-readable output")
-    show.set_defaults(handler=cmd_plugins_show)
-
-    doctor = commands.add_parser("doctor", help="check torch, rendering, robosuite, weights")
-    doctor.add_argument("--json", action="store_true", help="machine-readable output")
-    doctor.set_defaults(handler=cmd_doctor)
-
-    # Each command group lives beside the code it drives; importing them is cheap.
-    from vsbench.data.cli import add_commands as add_data_commands
-    from vsbench.leaderboard.cli import add_commands as add_leaderboard_commands
-    from vsbench.models.cli import add_commands as add_model_commands
-    from vsbench.servo.cli import add_commands as add_servo_commands
-    from vsbench.suites.cli import add_commands as add_suite_commands
-    from vsbench.training.cli import add_commands as add_training_commands
-
-    for add in (
-        add_data_commands,
-        add_model_commands,
-        add_training_commands,
-        add_servo_commands,
-        add_suite_commands,
-        add_leaderboard_commands,
-    ):
-        add(commands)
+    # Each group only declares its arguments here; handlers import what they run.
+    for group in COMMAND_GROUPS:
+        importlib.import_module(f"vsbench.commands.{group}").add_commands(commands)
     return parser
 
 
@@ -193,7 +55,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return exc.exit_code
     except KeyboardInterrupt:
         print("vsbench: interrupted", file=sys.stderr)
-        return 130
+        return 128 + signal.SIGINT
+    except BrokenPipeError:
+        # The reader went away (``vsbench suite show ... | head``): stop quietly, and keep
+        # Python from complaining again when it flushes stdout at exit.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

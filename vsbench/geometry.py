@@ -6,8 +6,9 @@ the translational part first. See ``docs/conventions.md`` for the full set of co
 
 Every function is batched over leading dimensions: a rotation is ``(3, 3)`` or ``(..., 3, 3)``,
 a pose ``(4, 4)`` or ``(..., 4, 4)``, a 3-vector ``(3,)`` or ``(..., 3)``. The numpy functions
-compute in float64. The ``*_torch`` functions keep the input's float dtype and device, are
-differentiable (including at the identity), and import torch only when called.
+compute in float64. ``theta_u_to_matrix_torch`` (for the metrics) keeps the input's float
+dtype and device, is differentiable (including at the identity), and imports torch only when
+called.
 """
 
 from __future__ import annotations
@@ -21,25 +22,15 @@ if TYPE_CHECKING:
 
 __all__ = [
     "integrate_twist",
-    "integrate_twist_torch",
     "make_pose",
-    "make_pose_torch",
     "matrix_to_theta_u",
-    "matrix_to_theta_u_torch",
     "pbvs_velocity",
-    "pbvs_velocity_torch",
     "pose_from_label",
-    "pose_from_label_torch",
     "relative_pose_label",
-    "relative_pose_label_torch",
     "se3_compose",
-    "se3_compose_torch",
     "se3_exp",
-    "se3_exp_torch",
     "se3_inverse",
-    "se3_inverse_torch",
     "se3_log",
-    "se3_log_torch",
     "skew",
     "skew_torch",
     "theta_u_to_matrix",
@@ -302,7 +293,8 @@ def pbvs_velocity(label: np.ndarray, gain: float | np.ndarray) -> tuple[np.ndarr
 
 
 # ---------------------------------------------------------------------------------------------
-# torch: the same functions, in the input's dtype and on its device
+# torch: what the metrics need (the rotation error of a batch of predictions), in the
+# input's dtype and on its device
 # ---------------------------------------------------------------------------------------------
 
 
@@ -325,10 +317,6 @@ def _eye_torch(like: torch.Tensor, n: int = 3) -> torch.Tensor:
     return torch.eye(n, dtype=like.dtype, device=like.device)
 
 
-def _matvec_torch(M: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-    return (M @ x.unsqueeze(-1)).squeeze(-1)
-
-
 def skew_torch(w: torch.Tensor) -> torch.Tensor:
     """Torch version of :func:`skew`."""
     import torch
@@ -342,19 +330,6 @@ def skew_torch(w: torch.Tensor) -> torch.Tensor:
         torch.stack([-y, x, zero], dim=-1),
     ]
     return torch.stack(rows, dim=-2)
-
-
-def _vee_antisymmetric_torch(R: torch.Tensor) -> torch.Tensor:
-    import torch
-
-    return 0.5 * torch.stack(
-        [
-            R[..., 2, 1] - R[..., 1, 2],
-            R[..., 0, 2] - R[..., 2, 0],
-            R[..., 1, 0] - R[..., 0, 1],
-        ],
-        dim=-1,
-    )
 
 
 def _exp_coefficients_torch(
@@ -381,164 +356,9 @@ def _exp_coefficients_torch(
     return a, b, c
 
 
-def _log_coefficient_torch(theta_sq: torch.Tensor) -> torch.Tensor:
-    import torch
-
-    t2 = theta_sq
-    small = t2 < _SMALL_THETA_SQ_CANCEL
-    half = 0.5 * torch.sqrt(torch.where(small, torch.ones_like(t2), t2))
-    direct = (1.0 - half * torch.cos(half) / torch.sin(half)) / (4.0 * half * half)
-    series = 1.0 / 12.0 + t2 / 720.0 + t2**2 / 30240.0 + t2**3 / 1209600.0
-    return torch.where(small, series, direct)
-
-
 def theta_u_to_matrix_torch(tu: torch.Tensor) -> torch.Tensor:
     """Torch version of :func:`theta_u_to_matrix`."""
     tu = _check_shape_torch("tu", tu, (3,))
     a, b, _ = _exp_coefficients_torch((tu * tu).sum(-1))
     K = skew_torch(tu)
     return _eye_torch(tu) + a[..., None, None] * K + b[..., None, None] * (K @ K)
-
-
-def matrix_to_theta_u_torch(R: torch.Tensor) -> torch.Tensor:
-    """Torch version of :func:`matrix_to_theta_u` (same branches and sign rule at π)."""
-    import torch
-
-    R = _check_shape_torch("R", R, (3, 3))
-    sin_u = _vee_antisymmetric_torch(R)
-    sin_sq = (sin_u * sin_u).sum(-1)
-    cos_theta = 0.5 * (R.diagonal(dim1=-2, dim2=-1).sum(-1) - 1.0)
-
-    small = sin_sq < _SMALL_THETA_SQ
-    s2 = sin_sq
-    sin_theta_safe = torch.sqrt(torch.where(small, torch.ones_like(s2), s2))
-    theta_safe = torch.atan2(sin_theta_safe, cos_theta)
-    ratio = torch.where(
-        small,
-        1.0 + s2 / 6.0 + 3.0 * s2**2 / 40.0 + 5.0 * s2**3 / 112.0,
-        theta_safe / sin_theta_safe,
-    )
-    near_zero = sin_u * ratio[..., None]
-
-    obtuse = cos_theta <= 0.0
-    eye = _eye_torch(R)
-    half_turn = torch.diag(torch.tensor([1.0, -1.0, -1.0], dtype=R.dtype, device=R.device))
-    R_obtuse = torch.where(obtuse[..., None, None], R, half_turn)
-    cos_obtuse = torch.where(obtuse, cos_theta, -torch.ones_like(cos_theta))
-    sym = 0.5 * (R_obtuse + R_obtuse.transpose(-1, -2))
-    uu = (sym - cos_obtuse[..., None, None] * eye) / (1.0 - cos_obtuse)[..., None, None]
-    column = eye[uu.diagonal(dim1=-2, dim2=-1).argmax(dim=-1)]
-    axis = _matvec_torch(uu, column)
-    axis = axis / torch.linalg.vector_norm(axis, dim=-1, keepdim=True)
-    tolerance = _SIGN_TOLERANCE_EPS * torch.finfo(R.dtype).eps
-    flip = (axis * sin_u).sum(-1) < -tolerance
-    axis = torch.where(flip[..., None], -axis, axis)
-    # sin θ is zero at θ = π, where the square root's gradient is infinite; the floor keeps
-    # it finite and changes no value.
-    sin_theta = torch.sqrt(torch.clamp(sin_sq, min=torch.finfo(R.dtype).tiny))
-    theta = torch.atan2(sin_theta, cos_theta)
-    near_pi = axis * theta[..., None]
-
-    return torch.where(obtuse[..., None], near_pi, near_zero)
-
-
-def make_pose_torch(R: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-    """Torch version of :func:`make_pose`."""
-    import torch
-
-    R = _check_shape_torch("R", R, (3, 3))
-    t = _check_shape_torch("t", t, (3,))
-    batch = torch.broadcast_shapes(R.shape[:-2], t.shape[:-1])
-    R = R.expand(*batch, 3, 3)
-    t = t.expand(*batch, 3)
-    top = torch.cat([R, t.unsqueeze(-1)], dim=-1)
-    bottom = torch.zeros((*batch, 1, 4), dtype=R.dtype, device=R.device)
-    bottom[..., 0, 3] = 1.0
-    return torch.cat([top, bottom], dim=-2)
-
-
-def se3_compose_torch(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Torch version of :func:`se3_compose`."""
-    a = _check_shape_torch("a", a, (4, 4))
-    b = _check_shape_torch("b", b, (4, 4))
-    return a @ b
-
-
-def se3_inverse_torch(T: torch.Tensor) -> torch.Tensor:
-    """Torch version of :func:`se3_inverse`."""
-    T = _check_shape_torch("T", T, (4, 4))
-    R_inv = T[..., :3, :3].transpose(-1, -2)
-    return make_pose_torch(R_inv, -_matvec_torch(R_inv, T[..., :3, 3]))
-
-
-def se3_exp_torch(xi: torch.Tensor) -> torch.Tensor:
-    """Torch version of :func:`se3_exp`."""
-    xi = _check_shape_torch("xi", xi, (6,))
-    rho, omega = xi[..., :3], xi[..., 3:]
-    a, b, c = _exp_coefficients_torch((omega * omega).sum(-1))
-    K = skew_torch(omega)
-    K2 = K @ K
-    eye = _eye_torch(xi)
-    R = eye + a[..., None, None] * K + b[..., None, None] * K2
-    V = eye + b[..., None, None] * K + c[..., None, None] * K2
-    return make_pose_torch(R, _matvec_torch(V, rho))
-
-
-def se3_log_torch(T: torch.Tensor) -> torch.Tensor:
-    """Torch version of :func:`se3_log`."""
-    import torch
-
-    T = _check_shape_torch("T", T, (4, 4))
-    omega = matrix_to_theta_u_torch(T[..., :3, :3])
-    d = _log_coefficient_torch((omega * omega).sum(-1))
-    K = skew_torch(omega)
-    V_inv = _eye_torch(T) - 0.5 * K + d[..., None, None] * (K @ K)
-    return torch.cat([_matvec_torch(V_inv, T[..., :3, 3]), omega], dim=-1)
-
-
-def relative_pose_label_torch(T_w_cstar: torch.Tensor, T_w_c: torch.Tensor) -> torch.Tensor:
-    """Torch version of :func:`relative_pose_label`, in the inputs' dtype (not float32)."""
-    import torch
-
-    T_w_cstar = _check_shape_torch("T_w_cstar", T_w_cstar, (4, 4))
-    T_w_c = _check_shape_torch("T_w_c", T_w_c, (4, 4))
-    T_cstar_c = se3_inverse_torch(T_w_cstar) @ T_w_c
-    return torch.cat(
-        [T_cstar_c[..., :3, 3], matrix_to_theta_u_torch(T_cstar_c[..., :3, :3])], dim=-1
-    )
-
-
-def pose_from_label_torch(label: torch.Tensor) -> torch.Tensor:
-    """Torch version of :func:`pose_from_label`, in the label's dtype."""
-    label = _check_shape_torch("label", label, (6,))
-    return make_pose_torch(theta_u_to_matrix_torch(label[..., 3:]), label[..., :3])
-
-
-def integrate_twist_torch(
-    T_w_c: torch.Tensor, v: torch.Tensor, w: torch.Tensor, dt: float | torch.Tensor
-) -> torch.Tensor:
-    """Torch version of :func:`integrate_twist`."""
-    import torch
-
-    T_w_c = _check_shape_torch("T_w_c", T_w_c, (4, 4))
-    v = _check_shape_torch("v", v, (3,))
-    w = _check_shape_torch("w", w, (3,))
-    v, w = torch.broadcast_tensors(v, w)
-    dt = torch.as_tensor(dt, dtype=v.dtype, device=v.device)
-    xi = torch.cat([v, w], dim=-1) * dt[..., None]
-    return T_w_c @ se3_exp_torch(xi)
-
-
-def pbvs_velocity_torch(
-    label: torch.Tensor, gain: float | torch.Tensor
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Torch version of :func:`pbvs_velocity`, in the label's dtype."""
-    import torch
-
-    label = _check_shape_torch("label", label, (6,))
-    t, tu = label[..., :3], label[..., 3:]
-    gain = torch.as_tensor(gain, dtype=label.dtype, device=label.device)[..., None]
-    R = theta_u_to_matrix_torch(tu)
-    v = -gain * _matvec_torch(R.transpose(-1, -2), t)
-    w = -gain * tu
-    return v, w

@@ -1,6 +1,6 @@
 """Every extension point of vsbench.
 
-A plugin is a module (or object) with functions decorated by ``vsbench.hookimpl`` whose names
+A plugin is a module (or object) with functions decorated by ``vsbench.api.hookimpl`` whose names
 are the hooks below. Each hook receives ``register``, a callable owned by the core that checks
 what it is given and records which plugin gave it. A plugin implements only the hooks it needs.
 """
@@ -22,7 +22,7 @@ def register_backbones(register: Register) -> None:
     """Register image backbones.
 
     Call ``register(name, cls)`` once per backbone. ``name`` is lowercase snake case;
-    ``cls`` is a subclass of ``vsbench.models.backbone.Backbone``. Every fusion design is
+    ``cls`` is a subclass of ``vsbench.api.Backbone``. Every fusion design is
     combined with every backbone, so a backbone ``foo`` yields encoders ``single_foo``,
     ``siamese_foo`` and ``ours_foo``.
     """
@@ -32,7 +32,7 @@ def register_backbones(register: Register) -> None:
 def register_fusions(register: Register) -> None:
     """Register fusion designs, the ways of combining two images in one encoder.
 
-    Call ``register(name, cls)`` with ``cls`` a subclass of ``vsbench.models.fusion.Fusion``.
+    Call ``register(name, cls)`` with ``cls`` a subclass of ``vsbench.api.Fusion``.
     The name becomes the prefix of encoder names: fusion ``ours`` gives ``ours_<backbone>``.
     """
 
@@ -41,7 +41,7 @@ def register_fusions(register: Register) -> None:
 def register_heads(register: Register) -> None:
     """Register output heads that sit on an encoder's feature vector.
 
-    Call ``register(name, cls)`` with ``cls`` a subclass of ``vsbench.models.heads.Head``.
+    Call ``register(name, cls)`` with ``cls`` a subclass of ``vsbench.api.Head``.
     """
 
 
@@ -49,7 +49,7 @@ def register_heads(register: Register) -> None:
 def register_methods(register: Register) -> None:
     """Register methods: a training recipe plus its run-time switching policy.
 
-    Call ``register(name, cls)`` with ``cls`` a subclass of ``vsbench.methods.Method``.
+    Call ``register(name, cls)`` with ``cls`` a subclass of ``vsbench.api.Method``.
     """
 
 
@@ -57,7 +57,7 @@ def register_methods(register: Register) -> None:
 def register_scenes(register: Register) -> None:
     """Register simulated scenes that render image pairs at camera poses.
 
-    Call ``register(name, cls)`` with ``cls`` a subclass of ``vsbench.scenes.Scene``.
+    Call ``register(name, cls)`` with ``cls`` a subclass of ``vsbench.api.Scene``.
     """
 
 
@@ -66,7 +66,7 @@ def register_executors(register: Register) -> None:
     """Register executors that run suite cells (in this process, in a pool, on a cluster).
 
     Call ``register(name, cls)`` with ``cls`` a subclass of
-    ``vsbench.suites.executors.Executor``.
+    ``vsbench.api.Executor``.
     """
 
 
@@ -80,5 +80,6 @@ def register_suite_paths(register: Register) -> None:
 
 
 def hook_names() -> list[str]:
-    """The names of all hooks, in the order they are documented above."""
+    """The names of all hooks, in the order they are documented above (the plugin manager
+    checks a plugin's ``register_*`` functions against them)."""
     return [name for name in globals() if name.startswith("register_")]

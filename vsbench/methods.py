@@ -14,11 +14,14 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from vsbench.errors import UsageError
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from vsbench.profiles import Profile
 
 ARTIFACT_FILE = "method.json"
 
@@ -93,14 +96,18 @@ class Method:
         data: dict[str, Path],
         out: Path,
         *,
+        profile: Profile,
         encoder: str = "ours_resnet18",
-        profile: Any = "quick",
         seed: int = 0,
         **settings: Any,
     ) -> Path:
-        """Train into folder ``out`` from training sets ``data`` (keys from ``datasets``);
-        return ``out``. ``profile`` is a training profile name or object; ``settings``
-        override its fields."""
+        """Train into folder ``out``; return ``out``.
+
+        ``data`` maps each role in ``datasets`` to a dataset folder (``vsbench.api.load_dataset``
+        reads one). ``profile`` is the run's profile: its ``training`` schedule is what to
+        train with, and ``settings`` (a suite cell's ``params.fit``) override fields of that
+        schedule or the method's own keyword arguments. ``seed`` seeds everything.
+        """
         raise NotImplementedError(f"{type(self).__name__}.fit")
 
     def policy(self, artifact: Path | None, **options: Any) -> Policy:
@@ -111,7 +118,7 @@ class Method:
 
     def write_artifact(self, out: Path, contents: dict[str, Any]) -> Path:
         """Write ``method.json`` into ``out`` (atomically) with this method's name."""
-        from vsbench.provenance import write_json_atomic
+        from vsbench.atomic import write_json_atomic
 
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)

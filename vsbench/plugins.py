@@ -8,6 +8,8 @@ third-party ones (tests use this so that whatever happens to be installed stays 
 
 from __future__ import annotations
 
+import difflib
+import inspect
 import os
 from dataclasses import dataclass, field
 from importlib import metadata
@@ -21,7 +23,8 @@ from vsbench.errors import PluginError
 from vsbench.methods import Method
 from vsbench.models.backbone import Backbone
 from vsbench.models.fusion import Fusion
-from vsbench.models.heads import Head
+from vsbench.models.head import Head
+from vsbench.notices import notice
 from vsbench.registry import EncoderView, Registry
 from vsbench.scenes import Scene
 from vsbench.suites.executors import Executor
@@ -117,6 +120,7 @@ class PluginHost:
 
     def register_plugin(self, plugin: object, name: str, origin: str = "") -> None:
         """Add a plugin object by hand (tests use this for throwaway plugins)."""
+        check_hook_functions(plugin, name)
         self.manager.register(plugin, name=name)
         self._origins[name] = origin or getattr(plugin, "__name__", repr(plugin))
         self._registries = None
@@ -157,6 +161,14 @@ class PluginHost:
                 result.suite_paths.append(SuitePath(path, _plugin))
 
             self._call(impl, "register_suite_paths", register_path)
+        given = {entry.plugin for registry in by_kind.values() for entry in registry}
+        given |= {suite_path.plugin for suite_path in result.suite_paths}
+        for name in self._origins:
+            if name not in given:
+                notice(
+                    f"plugin '{name}' ({self._origins[name]}) registered nothing: it has no "
+                    "@hookimpl function that calls register (see docs/plugins.md)"
+                )
         return result
 
     def _impls(self, hook_name: str) -> list[Any]:
@@ -174,6 +186,34 @@ class PluginHost:
                 f"plugin '{impl.plugin_name}' raised in {hook_name}: {type(exc).__name__}: {exc} "
                 f"(skip it with VSBENCH_DISABLE_PLUGINS={impl.plugin_name})"
             ) from exc
+
+
+def check_hook_functions(plugin: object, name: str) -> None:
+    """Refuse a plugin whose ``register_*`` functions pluggy would silently ignore: a name
+    that is no hook (a typo) or a hook function without ``@hookimpl``."""
+    hooks = hookspecs.hook_names()
+    for attribute, value in sorted(vars(plugin).items()) if hasattr(plugin, "__dict__") else []:
+        if not attribute.startswith("register_") or not inspect.isfunction(value):
+            continue
+        marked = hasattr(value, f"{GROUP}_impl")
+        if attribute not in hooks and (marked or _defined_in(value, plugin)):
+            close = difflib.get_close_matches(attribute, hooks, n=1)
+            hint = f"; did you mean {close[0]}?" if close else ""
+            raise PluginError(
+                f"plugin '{name}' defines {attribute}, which is not a vsbench hook{hint} "
+                f"(hooks: {', '.join(hooks)})"
+            )
+        if attribute in hooks and not marked:
+            raise PluginError(
+                f"plugin '{name}': {attribute} lacks the @hookimpl decorator, so it would never "
+                "be called (from vsbench.api import hookimpl)"
+            )
+
+
+def _defined_in(function: Any, plugin: object) -> bool:
+    """Whether ``function`` belongs to ``plugin`` (not a name it imported from elsewhere)."""
+    module = getattr(plugin, "__name__", None)
+    return module is None or getattr(function, "__module__", None) == module
 
 
 _host: PluginHost | None = None

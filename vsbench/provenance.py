@@ -1,13 +1,10 @@
-"""Where a result came from: versions, git commit, time; and atomic JSON writes."""
+"""Where a result came from: versions, git commit, time."""
 
 from __future__ import annotations
 
-import json
-import os
 import subprocess
-import tempfile
 from datetime import datetime, timezone
-from functools import lru_cache
+from functools import cache, lru_cache
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -61,23 +58,39 @@ def versions() -> dict[str, Any]:
     return {"vsbench": vsbench.__version__, **libraries, "plugins": plugin_versions}
 
 
+def _source_files(module: Any) -> list[Path]:
+    """The Python files of a plugin: its package folder's, or its one module file."""
+    file = getattr(module, "__file__", None)
+    if not file:
+        return []
+    path = Path(file)
+    if path.name == "__init__.py":
+        return sorted(p for p in path.parent.rglob("*.py") if "__pycache__" not in p.parts)
+    return [path]
+
+
+@cache
+def plugin_code(name: str) -> str:
+    """What identifies the code of loaded plugin ``name``: the distribution that provides it
+    and its version, and a hash of its source files (so that an editable or local install
+    that changed, without a new version, gives another identity)."""
+    import hashlib
+
+    from vsbench import plugins
+
+    dists = {ep.name: ep.dist for ep in metadata.entry_points(group="vsbench")}
+    dist = dists.get(name)
+    module = plugins.host().manager.get_plugin(name)
+    files = _source_files(module)
+    digest = hashlib.sha256()
+    for path in files:
+        digest.update(path.name.encode())
+        digest.update(path.read_bytes())
+    source = digest.hexdigest()[:16] if files else "no source file"
+    provider = f"{dist.metadata['Name']} {dist.version}" if dist else "in process"
+    return f"{provider}, source {source}"
+
+
 def now() -> str:
     """The current UTC time, ISO 8601, to the second."""
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
-
-
-def write_json_atomic(path: Path, data: Any) -> None:
-    """Write JSON so that a reader sees the old file or the new one, never a torn one."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as handle:
-            json.dump(data, handle, indent=2, default=str, ensure_ascii=False)
-            handle.write("\n")
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

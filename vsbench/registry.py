@@ -64,6 +64,14 @@ class Registry(Generic[T]):
                 f"plugin '{plugin}' registered {self.kind} '{name}' as {obj!r}: "
                 f"expected a subclass of {self.base.__module__}.{self.base.__qualname__}"
             )
+        if hasattr(self.base, "name") and getattr(obj, "name", None) != name:
+            # A method writes its name into every artifact, so it must be the registered one.
+            owner = next((c.__name__ for c in obj.__mro__ if "name" in vars(c)), "its base")
+            raise PluginError(
+                f"plugin '{plugin}' registered {self.kind} '{name}' as {obj.__qualname__}, whose "
+                f"name is {getattr(obj, 'name', None)!r} (set in {owner}); add "
+                f"name = {name!r} to class {obj.__qualname__}"
+            )
         if name in self._entries:
             other = self._entries[name].plugin
             raise PluginError(

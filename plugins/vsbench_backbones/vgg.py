@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, ClassVar
 
-from vsbench.models.backbone import (
+from vsbench.api import (
     Backbone,
     load_part,
     load_weights_file,

@@ -1,11 +1,13 @@
-"""Builtin plugin: the switching methods of the paper (lsd_only, comb, vanilla_switch, cnn_switch, implicit_switch)."""
+"""Builtin plugin: the paper's switching methods (lsd_only, comb, vanilla_switch, cnn_switch,
+implicit_switch). It imports only ``vsbench.api``."""
 
-from vsbench.hookspecs import Register, hookimpl
+from vsbench.api import Register, hookimpl
 
 
 @hookimpl
 def register_methods(register: Register) -> None:
-    from vsbench_methods.methods import CnnSwitch, Comb, ImplicitSwitch, LsdOnly, VanillaSwitch
+    from vsbench_methods.single_network import Comb, LsdOnly
+    from vsbench_methods.switches import CnnSwitch, ImplicitSwitch, VanillaSwitch
 
     for method in (LsdOnly, Comb, VanillaSwitch, CnnSwitch, ImplicitSwitch):
         register(method.name, method)

@@ -7,9 +7,16 @@ from typing import Any
 
 import numpy as np
 
-from vsbench.errors import UsageError
-from vsbench.geometry import inverse_label
-from vsbench.methods import Estimate, Observation, Policy
+from vsbench.api import (
+    Estimate,
+    Observation,
+    Policy,
+    UsageError,
+    images_to_input,
+    inverse_label,
+    load_checkpoint,
+    resolve_precision,
+)
 
 
 class Network:
@@ -20,9 +27,6 @@ class Network:
 
     def __init__(self, run: Path, precision: str = "32-true") -> None:
         import torch
-
-        from vsbench.models.checkpoint import load_checkpoint
-        from vsbench.training.precision import resolve_precision
 
         self.run = Path(run)
         if not (self.run / "best.json").is_file():
@@ -43,8 +47,6 @@ class Network:
         import contextlib
 
         import torch
-
-        from vsbench.models.modules import images_to_input
 
         cast = (
             torch.autocast("cpu", dtype=torch.bfloat16)

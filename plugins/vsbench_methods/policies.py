@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from vsbench.methods import MODE_LSD, MODE_SSD, NO_MODE, Estimate, Observation
+from vsbench.api import MODE_LSD, MODE_SSD, NO_MODE, Estimate, Observation
 from vsbench_methods.networks import CnnPolicy, Network
 
 

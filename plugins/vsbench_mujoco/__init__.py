@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from vsbench.hookspecs import Register, hookimpl
+from vsbench.api import Register, hookimpl
 
 
 @hookimpl

@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+from vsbench.api import Randomization, Scene
 
-from vsbench.scenes import Randomization, Scene
+if TYPE_CHECKING:
+    import numpy as np
 
 BRICK_SIZE = (0.20, 0.10, 0.06)  # metres, full extents along x, y, z
 TABLE_HALF = (1.20, 0.90)  # half extents of the table top, wider than the nominal view
@@ -33,8 +34,9 @@ BRICK_CLEARANCE = 0.22  # distractor centres stay this far from the brick centre
 CAMERA_HEIGHT = 1.0
 CAMERA_FOVY = 90.0
 
-# MuJoCo cameras look along −z with y up; OpenCV cameras look along +z with y down.
-OPENCV_TO_MUJOCO = np.diag([1.0, -1.0, -1.0])
+# MuJoCo cameras look along −z with y up; OpenCV cameras look along +z with y down: the
+# orientation of a MuJoCo camera is the OpenCV one times diag(1, −1, −1).
+OPENCV_TO_MUJOCO = ((1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 0.0, -1.0))
 
 
 @dataclass(frozen=True)
@@ -125,6 +127,8 @@ def _hidden_position(slot: int) -> tuple[float, float, float]:
 
 def _value_noise(rng: np.random.Generator, pixels: int, cells: int) -> np.ndarray:
     """Smooth noise in [0, 1]: a random coarse grid, bilinearly upsampled (tiles seamlessly)."""
+    import numpy as np
+
     grid = rng.random((cells, cells))
     coords = np.arange(pixels) * cells / pixels
     i0 = np.floor(coords).astype(int)
@@ -137,6 +141,8 @@ def _value_noise(rng: np.random.Generator, pixels: int, cells: int) -> np.ndarra
 
 def _pattern(rng: np.random.Generator, kind: str, pixels: int) -> np.ndarray:
     """A greyscale pattern in [0, 1] of one kind, its parameters drawn from ``rng``."""
+    import numpy as np
+
     y, x = np.mgrid[0:pixels, 0:pixels] / pixels
     if kind == "checker":
         k = int(rng.integers(2, 9))
@@ -174,6 +180,8 @@ def texture_bank(count: int = 27, pixels: int = TEXTURE_PIXELS) -> list[np.ndarr
     The first is plain white; each other one mixes two light colours by a pattern. Per-sample
     colour comes from the material tint.
     """
+    import numpy as np
+
     rng = np.random.default_rng(TEXTURE_BANK_SEED)
     # Texture 0 is plain white: "untextured" materials use it, because a material switched to
     # no texture at run time (mat_texid -1) keeps drawing with whatever texture was bound last.
@@ -189,6 +197,8 @@ def texture_bank(count: int = 27, pixels: int = TEXTURE_PIXELS) -> list[np.ndarr
 
 
 def _fmt(values: Any) -> str:
+    import numpy as np
+
     return " ".join(f"{float(v):.6g}" for v in np.atleast_1d(values))
 
 
@@ -266,6 +276,8 @@ def _random_colour(rng: np.random.Generator) -> np.ndarray:
     """An RGB colour with uniformly random hue, any saturation and a not-too-dark value."""
     import colorsys
 
+    import numpy as np
+
     h, s, v = rng.random(), rng.random(), rng.uniform(0.25, 1.0)
     return np.array(colorsys.hsv_to_rgb(h, s, v))
 
@@ -314,11 +326,15 @@ class TabletopScene(Scene):
     # ----------------------------------------------------------------- camera
 
     def intrinsics(self) -> np.ndarray:
+        import numpy as np
+
         focal = (self.size / 2) / np.tan(np.radians(self.current_fovy) / 2)
         centre = (self.size - 1) / 2
         return np.array([[focal, 0.0, centre], [0.0, focal, centre], [0.0, 0.0, 1.0]])
 
     def nominal_pose(self) -> np.ndarray:
+        import numpy as np
+
         pose = np.eye(4)
         pose[:3, :3] = np.diag([1.0, -1.0, -1.0])  # looking straight down, image x along world x
         pose[:3, 3] = (0.0, 0.0, BRICK_SIZE[2] / 2 + self.camera_height)
@@ -326,6 +342,8 @@ class TabletopScene(Scene):
 
     def target_corners(self) -> np.ndarray:
         """The brick's 8 corners in world coordinates, ``(8, 3)``."""
+        import numpy as np
+
         half = np.asarray(BRICK_SIZE) / 2
         signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
         return signs * half + np.array([0.0, 0.0, half[2]])
@@ -334,6 +352,8 @@ class TabletopScene(Scene):
 
     def randomize(self, seed: int) -> None:
         # One stream per factor, so switching a factor off leaves the others' draws unchanged.
+        import numpy as np
+
         streams = np.random.SeedSequence([int(seed)]).spawn(4)
         texture, distractors, lighting, fovy = (np.random.default_rng(s) for s in streams)
         r = self.randomization
@@ -367,6 +387,8 @@ class TabletopScene(Scene):
             m.mat_shininess[mat] = rng.uniform(0.0, 1.0)
 
     def _set_distractors(self, rng: np.random.Generator | None) -> None:
+        import numpy as np
+
         if rng is None:
             placements = FIXED_DISTRACTORS
         else:
@@ -386,6 +408,8 @@ class TabletopScene(Scene):
     def _place(rng: np.random.Generator, slots: list[int]) -> dict[int, tuple[float, float, float]]:
         """Non-overlapping spots on the table, clear of the brick; slots that find no spot in
         a few tries stay off the table."""
+        import numpy as np
+
         placed: dict[int, tuple[float, float, float]] = {}
         for slot in slots:
             radius = DISTRACTORS[slot].radius
@@ -403,6 +427,8 @@ class TabletopScene(Scene):
         return placed
 
     def _set_lights(self, rng: np.random.Generator | None) -> None:
+        import numpy as np
+
         m = self.model
         shadows = self.randomization.shadows
         if rng is None:
@@ -454,8 +480,10 @@ class TabletopScene(Scene):
         return self._renderer
 
     def _place_camera(self, pose: np.ndarray) -> None:
+        import numpy as np
+
         mujoco = self._mujoco
-        rotation = np.asarray(pose[:3, :3], dtype=np.float64) @ OPENCV_TO_MUJOCO
+        rotation = np.asarray(pose[:3, :3], dtype=np.float64) @ np.asarray(OPENCV_TO_MUJOCO)
         quat = np.empty(4)
         mujoco.mju_mat2Quat(quat, rotation.reshape(-1))
         self.model.cam_pos[self._camera] = pose[:3, 3]
@@ -464,6 +492,8 @@ class TabletopScene(Scene):
         mujoco.mj_camlight(self.model, self.data)
 
     def render(self, poses: np.ndarray) -> np.ndarray:
+        import numpy as np
+
         poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
         renderer = self._ready_renderer()
         images = np.empty((len(poses), self.size, self.size, 3), dtype=np.uint8)
@@ -478,6 +508,8 @@ class TabletopScene(Scene):
 
         A segmentation render, in which every object has its own unique colour (its id).
         """
+        import numpy as np
+
         poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
         renderer = self._ready_renderer()
         masks = np.empty((len(poses), self.size, self.size), dtype=bool)

@@ -15,7 +15,7 @@ from vsbench.data import generate as gen
 from vsbench.data.generate import generate_dataset, make_spec
 from vsbench.errors import UsageError
 from vsbench.geometry import relative_pose_label
-from vsbench.scenes import PRESETS
+from vsbench.offsets import PRESETS
 
 SIZE = 32
 

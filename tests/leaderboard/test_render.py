@@ -15,7 +15,7 @@ from vsbench.leaderboard.render import (
     to_latex,
     to_markdown,
 )
-from vsbench.leaderboard.results import CellResult, MetricValue, read_result, write_result
+from vsbench.suites.results import CellResult, MetricValue, read_result, write_result
 from vsbench.suites.spec import SuiteSpec
 
 SPEC = SuiteSpec.model_validate(

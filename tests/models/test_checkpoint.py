@@ -9,13 +9,13 @@ import pytest
 import torch
 
 from vsbench.errors import VsbenchError
-from vsbench.models import create_model
 from vsbench.models.checkpoint import (
     CheckpointError,
     load_checkpoint,
     load_weights,
     save_checkpoint,
 )
+from vsbench.models.factory import create_model
 
 
 @pytest.fixture

@@ -6,8 +6,7 @@ import pytest
 import torch
 
 from vsbench import plugins
-from vsbench.models import create_encoder, create_model, parameter_count
-from vsbench.models.factory import PAPER_PARAMS_M
+from vsbench.models.factory import PAPER_PARAMS_M, create_encoder, create_model, parameter_count
 
 ENCODERS = plugins.registries().encoders.names()
 

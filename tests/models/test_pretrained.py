@@ -9,16 +9,16 @@ import pytest
 import torch
 from safetensors.torch import save_file
 
-from vsbench.models import create_encoder, create_model
+from vsbench import notices
 from vsbench.models.backbone import WeightsNotFoundError
-from vsbench.models.factory import _warned_random_init
+from vsbench.models.factory import create_encoder, create_model
 
 
 @pytest.fixture
 def empty_caches(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     monkeypatch.setenv("TORCH_HOME", str(tmp_path / "torch"))
     monkeypatch.setenv("HF_HUB_CACHE", str(tmp_path / "hf"))
-    _warned_random_init.clear()
+    notices.forget()
     return tmp_path
 
 
@@ -99,15 +99,20 @@ def test_no_cached_weights_fails_clearly(empty_caches: Path) -> None:
     assert "\n" not in str(info.value)
 
 
-def test_random_init_fallback_warns_once_and_is_recorded(empty_caches: Path) -> None:
-    with pytest.warns(UserWarning, match="random init"):
+def test_random_init_fallback_is_one_notice_and_is_recorded(
+    empty_caches: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a vsbench notice, not a Python warning
         model = create_model("ours_resnet18", pretrained=True, allow_random_init=True)
+        create_encoder("single_resnet18", pretrained=True, allow_random_init=True)
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1, lines  # once per backbone, not once per encoder
+    assert lines[0].startswith("vsbench: no local ImageNet weights for backbone ResNet18")
+    assert lines[0].endswith("starting resnet18 from random init")
     assert model.provenance["weights"].startswith("random (no local weights")
     assert model.provenance["stem_frozen"] is False
     assert all(p.requires_grad for p in model.parameters())
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        create_encoder("single_resnet18", pretrained=True, allow_random_init=True)
 
 
 def test_cached_weights_are_found_in_torch_hub_and_hf_caches(empty_caches: Path) -> None:

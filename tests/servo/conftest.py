@@ -1,26 +1,10 @@
-"""Servo tests: the oracle method registered (until it is an entry point), a private home."""
+"""Servo tests: each gets a private VSBENCH_HOME."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-
-
-def ensure_oracle() -> None:
-    """Register the oracle module by hand where no entry point has registered it."""
-    import vsbench.oracle
-    from vsbench import plugins
-
-    if "oracle" not in plugins.registries()["method"].names():
-        plugins.host().register_plugin(vsbench.oracle, "oracle_test")
-
-
-@pytest.fixture(autouse=True)
-def oracle_registered() -> Iterator[None]:
-    ensure_oracle()
-    yield
 
 
 @pytest.fixture(autouse=True)

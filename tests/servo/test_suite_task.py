@@ -11,7 +11,7 @@ SUITE = Path(__file__).parents[2] / "suites" / "switching.yaml"
 
 
 def prepared_cell(cell, folder: Path, datasets: dict[str, Path], profile: str = "smoke"):  # noqa: ANN001, ANN201
-    from vsbench.suites.profiles import get_profile
+    from vsbench.profiles import get_profile
     from vsbench.suites.runner import PreparedCell
 
     return PreparedCell("switching", 1, get_profile(profile), cell, "key", folder, datasets, {})

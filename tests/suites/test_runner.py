@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from vsbench.errors import UsageError
-from vsbench.leaderboard.results import read_result
+from vsbench.suites.results import read_result
 from vsbench.suites.runner import run_suite
 
 # The cnn_design machinery cut to the bone: the constant baseline and one tiny training run.

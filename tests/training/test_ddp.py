@@ -2,19 +2,22 @@
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
 from pathlib import Path
 
+from vsbench.training.results import TrainResult
+
 SCRIPT = """
-import json, sys
+import sys
+from vsbench.profiles import get_profile
 from vsbench.training.data import SyntheticPairs
 from vsbench.training.train import train
 
-summary = train(
-    "ours_resnet18", SyntheticPairs(64, 32, seed=1), sys.argv[1], profile="smoke",
+train(
+    "ours_resnet18", SyntheticPairs(64, 32, seed=1), sys.argv[1],
+    schedule=get_profile("smoke").training,
     epochs=1, finetune_epochs=1, batch_size=8, progress=False, precision="32-true",
     accelerator="cpu", devices=2, strategy="ddp",
 )
@@ -33,10 +36,10 @@ def test_ddp_on_two_cpu_processes(tmp_path: Path) -> None:
         env=env,
     )
     assert done.returncode == 0, done.stderr[-3000:]
-    summary = json.loads((tmp_path / "run" / "train.json").read_text())
-    lightning = summary["provenance"]["lightning"]
+    summary = TrainResult.read(tmp_path / "run")
+    lightning = summary.provenance["lightning"]
     assert lightning["strategy"] == "ddp" and lightning["devices"] == 2
-    assert [row["epoch"] for row in summary["history"]] == [0, 1]
+    assert [row["epoch"] for row in summary.history] == [0, 1]
     assert (tmp_path / "run" / "best.safetensors").is_file()
     assert "distributed_backend=gloo" in done.stderr + done.stdout
     assert "Starting with 2 processes" in done.stderr + done.stdout

@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from vsbench import atomic
+from vsbench.data.cache import LOCK
 from vsbench.errors import UsageError, VsbenchError
 
 FORMAT = "vsbench-pairs"
@@ -32,7 +34,6 @@ MANIFEST = "manifest.json"
 ARRAYS = ("images", "labels", "domains", "poses")
 DOMAINS = {"lsd": 0, "ssd": 1}
 TEMP_PREFIX = ".tmp-"
-LOCK = ".lock"
 
 
 def shard_name(index: int) -> str:
@@ -107,15 +108,9 @@ def write_shard(
 
 
 def write_json_atomic(path: Path, data: Any) -> None:
-    text = json.dumps(data, indent=2, sort_keys=True) + "\n"
-    fd, temp = tempfile.mkstemp(prefix=f"{TEMP_PREFIX}{path.name}-", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as handle:
-            handle.write(text)
-        os.replace(temp, path)
-    except BaseException:
-        Path(temp).unlink(missing_ok=True)
-        raise
+    """Write a manifest atomically; a killed write leaves a temporary that
+    ``remove_temporaries`` clears."""
+    atomic.write_json_atomic(path, data, sort_keys=True, prefix=f"{TEMP_PREFIX}{path.name}-")
 
 
 def read_manifest(folder: Path) -> dict[str, Any]:
@@ -137,6 +132,11 @@ def read_manifest(folder: Path) -> dict[str, Any]:
             f"(this vsbench reads {FORMAT_VERSION})"
         )
     return manifest
+
+
+def dataset_key(folder: Path) -> str:
+    """The content key a dataset folder's manifest records."""
+    return str(read_manifest(Path(folder))["key"])
 
 
 def copy_shard(source: Path, folder: Path) -> None:

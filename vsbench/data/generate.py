@@ -14,7 +14,6 @@ camera's frame, so a label equals its offset).
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import multiprocessing
 import os
 import platform
@@ -27,19 +26,18 @@ from typing import Any
 import numpy as np
 
 from vsbench.data import format as fmt
-from vsbench.data.cache import content_key, datasets_dir
+from vsbench.data.cache import content_key, datasets_dir, locked
 from vsbench.errors import UsageError, VsbenchError
 from vsbench.geometry import relative_pose_label
-from vsbench.scenes import (
+from vsbench.offsets import (
     PRESETS,
     OffsetRanges,
-    Randomization,
-    Scene,
     offset_pose,
     preset_ranges,
     resolve_ranges,
     sample_offsets,
 )
+from vsbench.scenes import Randomization, Scene
 
 DEFAULT_SHARD_SIZE = 250
 PROGRESS_EVERY = 8  # pairs between progress messages from a worker
@@ -306,17 +304,6 @@ def build_manifest(
 
 
 # --------------------------------------------------------------------------- driver
-
-
-@contextlib.contextmanager
-def locked(folder: Path) -> Iterator[None]:
-    """Hold an exclusive lock on a dataset folder, so two runs never write it at once."""
-    with open(folder / fmt.LOCK, "w") as handle:
-        fcntl.flock(handle, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 def cached_path(spec: DatasetSpec) -> Path:

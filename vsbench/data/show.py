@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from vsbench.atomic import atomic_write
 from vsbench.data.dataset import load_dataset
 from vsbench.errors import UsageError
 
@@ -61,14 +60,8 @@ def show_dataset(path: str | Path, out: str | Path, n: int = 8, seed: int = 0) -
     figure.suptitle(f"{Path(path).name}: {count} of {len(dataset)} pairs", fontsize=9)
     figure.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
-    fd, temp = tempfile.mkstemp(prefix=f".tmp-{out.name}-", suffix=".png", dir=out.parent)
-    os.close(fd)
     try:
-        figure.savefig(temp, dpi=110)
-        os.replace(temp, out)
-    except BaseException:
-        Path(temp).unlink(missing_ok=True)
-        raise
+        atomic_write(out, lambda temp: figure.savefig(temp, dpi=110))
     finally:
         plt.close(figure)
     return out

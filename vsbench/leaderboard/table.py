@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from vsbench.leaderboard.results import CellResult, MetricValue
+from vsbench.suites.results import CellResult, MetricValue
 from vsbench.suites.spec import MetricSpec, SuiteSpec
 
 ARROWS = {"down": "↓", "up": "↑"}

@@ -8,11 +8,10 @@ Loading never unpickles: safetensors holds bare tensors, the JSON plain data.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
+from vsbench.atomic import atomic_write, write_json_atomic
 from vsbench.errors import UsageError, VsbenchError
 
 FORMAT = "vsbench-checkpoint/1"
@@ -33,18 +32,6 @@ def checkpoint_paths(path: str | Path) -> tuple[Path, Path]:
     return path.with_name(path.name + ".safetensors"), path.with_name(path.name + ".json")
 
 
-def _atomic_write(path: Path, write: Any) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(handle)
-    try:
-        write(temp)
-        os.replace(temp, path)
-    except BaseException:
-        Path(temp).unlink(missing_ok=True)
-        raise
-
-
 def save_checkpoint(model: Any, path: str | Path, metadata: dict[str, Any] | None = None) -> Path:
     """Write the model's weights and ``metadata`` (plain JSON data); returns the weights path."""
     from safetensors.torch import save_file
@@ -61,9 +48,8 @@ def save_checkpoint(model: Any, path: str | Path, metadata: dict[str, Any] | Non
         "weights_file": weights.name,
         **(metadata or {}),
     }
-    _atomic_write(weights, lambda temp: save_file(state, temp, metadata=header))
-    text = json.dumps(meta, indent=2, default=str) + "\n"
-    _atomic_write(meta_path, lambda temp: Path(temp).write_text(text))
+    atomic_write(weights, lambda temp: save_file(state, str(temp), metadata=header))
+    write_json_atomic(meta_path, meta)
     return weights
 
 

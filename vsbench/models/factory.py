@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from vsbench import plugins
+from vsbench.errors import PluginError
 from vsbench.models.backbone import WeightsNotFoundError
-from vsbench.models.heads import Head
+from vsbench.models.head import Head
+from vsbench.notices import notice
 
 # Parameter counts of the paper's encoder comparison (with the pose head), in millions.
 PAPER_PARAMS_M: dict[str, float] = {
@@ -22,8 +23,6 @@ PAPER_PARAMS_M: dict[str, float] = {
     "siamese_resnet18": 14.4,
     "ours_resnet18": 10.5,
 }
-
-_warned_random_init: set[str] = set()
 
 HeadsSpec = Sequence[str] | Mapping[str, "str | Head | Mapping[str, Any]"]
 
@@ -49,9 +48,7 @@ def create_encoder(
         if not allow_random_init:
             raise
         fallback = str(exc)
-        if entry.backbone.name not in _warned_random_init:
-            _warned_random_init.add(entry.backbone.name)
-            warnings.warn(f"{exc}; starting {entry.backbone.name} from random init", stacklevel=2)
+        notice(f"{exc}; starting {entry.backbone.name} from random init")
         backbone = entry.backbone.obj()
         encoder = fusion.build(backbone, False)
     loaded = getattr(backbone, "weights", "random") != "random"
@@ -70,7 +67,53 @@ def create_encoder(
     }
     encoder.mean = tuple(backbone.mean)
     encoder.std = tuple(backbone.std)
+    check_feature_shape(encoder, entry)
     return encoder
+
+
+# The size of the image pair a new encoder is checked with (VGG16's five poolings need 32).
+PROBE_SIZE = 64
+_checked: set[str] = set()
+
+
+def check_feature_shape(encoder: Any, entry: Any) -> None:
+    """Forward a zero image pair through a new encoder, once per encoder name and process, and
+    fail in one line, naming the backbone, where its features are not ``(B, out_features)``.
+
+    A backbone whose trunk returns another width than its ``feature_channels`` would otherwise
+    fail later, in every cell, as a shape mismatch in the head that names neither."""
+    import torch
+
+    if entry.name in _checked:
+        return
+    backbone = entry.backbone
+    declared = f"stem_channels = {backbone.obj.stem_channels}, feature_channels = " + str(
+        backbone.obj.feature_channels
+    )
+    device = next((p.device for p in encoder.parameters()), torch.device("cpu"))
+    pair = torch.zeros(2, 3, PROBE_SIZE, PROBE_SIZE, device=device)
+    was_training = encoder.training
+    encoder.eval()
+    try:
+        with torch.no_grad():
+            features = encoder(pair, pair)
+    except Exception as exc:
+        detail = (str(exc).splitlines() or [""])[0]
+        raise PluginError(
+            f"encoder {entry.name}: a {PROBE_SIZE}×{PROBE_SIZE} image pair does not pass through "
+            f"backbone '{backbone.name}' (plugin '{backbone.plugin}', {declared}): "
+            f"{type(exc).__name__}: {detail}"
+        ) from None
+    finally:
+        encoder.train(was_training)
+    expected = (2, encoder.out_features)
+    if tuple(features.shape) != expected:
+        raise PluginError(
+            f"backbone '{backbone.name}' (plugin '{backbone.plugin}') declares {declared}, but "
+            f"encoder {entry.name} gives features of shape {tuple(features.shape)} for 2 pairs, "
+            f"not {expected}: the trunk must return a flat (B, feature_channels) tensor"
+        )
+    _checked.add(entry.name)
 
 
 def _head_specs(heads: HeadsSpec) -> dict[str, dict[str, Any]]:

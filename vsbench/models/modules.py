@@ -10,21 +10,18 @@ from torch import nn
 
 
 class PairEncoder(nn.Module):
-    """Maps (current, reference) normalized images to a feature vector of ``out_features``.
+    """Base of the torch modules a fusion design builds: ``forward(current, reference)`` maps
+    two normalized ``(B, 3, H, W)`` images to a ``(B, out_features)`` feature vector.
 
-    ``fusion`` says where the two images meet: ``early`` (stacked as 6 channels before the
-    stem), ``late`` (each through stem and trunk, vectors concatenated) or ``mid`` (each
-    through the stem, feature maps concatenated before the trunk). A frozen stem takes no
-    gradient and keeps its BatchNorm statistics (it stays in eval mode).
+    It holds the backbone's ``stem`` and ``trunk`` so that the core can freeze the stem where
+    pretrained weights were loaded: a frozen stem takes no gradient and keeps its BatchNorm
+    statistics (it stays in eval mode).
     """
 
-    def __init__(self, stem: nn.Module, trunk: nn.Module, fusion: str, out_features: int) -> None:
+    def __init__(self, stem: nn.Module, trunk: nn.Module, out_features: int) -> None:
         super().__init__()
-        if fusion not in ("early", "late", "mid"):
-            raise ValueError(f"fusion must be early, late or mid, not {fusion!r}")
         self.stem = stem
         self.trunk = trunk
-        self.fusion = fusion
         self.out_features = out_features
         self.stem_frozen = False
 
@@ -41,15 +38,7 @@ class PairEncoder(nn.Module):
         return self
 
     def forward(self, current: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
-        if self.fusion == "early":
-            return self.trunk(self.stem(torch.cat([current, reference], dim=1)))
-        # Both images go through the shared stem as one batch: one call instead of two.
-        stems = self.stem(torch.cat([current, reference], dim=0))
-        if self.fusion == "mid":
-            first, second = stems.chunk(2, dim=0)
-            return self.trunk(torch.cat([first, second], dim=1))
-        first, second = self.trunk(stems).chunk(2, dim=0)
-        return torch.cat([first, second], dim=1)
+        raise NotImplementedError(f"{type(self).__name__}.forward")
 
 
 class PairModel(nn.Module):

@@ -3,13 +3,12 @@ the start and at the end, and the curves of photometric error and velocity norm.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from vsbench.atomic import atomic_write
 from vsbench.servo.metrics import Episode
 
 
@@ -20,16 +19,7 @@ def error_image(current: np.ndarray, reference: np.ndarray) -> np.ndarray:
 
 
 def _save(figure: Any, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".png")
-    os.close(handle)
-    try:
-        figure.savefig(temp, dpi=110)
-        os.replace(temp, path)
-    except BaseException:
-        Path(temp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write(path, lambda temp: figure.savefig(temp, dpi=110))
 
 
 def plot_episode(episode: Episode, path: str | Path, title: str = "") -> Path:

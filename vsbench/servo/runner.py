@@ -23,7 +23,8 @@ import numpy as np
 from vsbench.errors import UsageError
 from vsbench.geometry import relative_pose_label
 from vsbench.methods import Observation, Policy
-from vsbench.scenes import OffsetRanges, Scene, offset_pose, resolve_ranges, sample_offsets
+from vsbench.offsets import OffsetRanges, offset_pose, resolve_ranges, sample_offsets
+from vsbench.scenes import Scene
 from vsbench.servo.control import ServoSettings, control_step
 from vsbench.servo.metrics import Episode, photometric_error, summarize
 

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from vsbench.errors import UsageError
-from vsbench.suites.profiles import Profile
+from vsbench.profiles import Profile
 from vsbench.suites.spec import SuiteDataset
 
 

@@ -11,11 +11,11 @@ from typing import Any
 
 import vsbench
 from vsbench import plugins, provenance
+from vsbench.atomic import write_json_atomic
 from vsbench.errors import UsageError
-from vsbench.leaderboard.results import CellResult, read_result, write_result
-from vsbench.provenance import write_json_atomic
+from vsbench.profiles import Profile, get_profile
 from vsbench.suites import cache
-from vsbench.suites.profiles import Profile, get_profile
+from vsbench.suites.results import CellResult, read_result, write_result
 from vsbench.suites.spec import CellSpec, SuiteSpec, load_spec
 
 Report = Callable[[str, str], None]
@@ -103,6 +103,29 @@ def cell_config(spec: SuiteSpec, profile: Profile, cell: CellSpec) -> dict[str, 
     }
 
 
+def plugins_used(spec: SuiteSpec, cell: CellSpec) -> list[str]:
+    """The plugins whose code a cell runs: its encoder's fusion and backbone, its method, the
+    scenes of its data, and every head (trainings pick heads by name)."""
+    from vsbench.suites.servo_task import SERVO_SCENE
+
+    found = plugins.registries()
+    used = {entry.plugin for entry in found["head"]}
+    for role in ("train", "val", "test"):
+        name = getattr(cell, role)
+        if name:
+            used.add(found["scene"].get(spec.datasets[name].scene).plugin)
+    if cell.encoder:
+        encoder = found["encoder"].get(cell.encoder)
+        used |= {encoder.fusion.plugin, encoder.backbone.plugin}
+    params = cell.params
+    if "method" in params:
+        used.add(found["method"].get(params["method"]).plugin)
+        used.add(found["scene"].get(SERVO_SCENE).plugin)
+        for extra in params.get("data", {}).values():
+            used.add(found["scene"].get(extra.get("scene", "tabletop")).plugin)
+    return sorted(used)
+
+
 def execute_cell(prepared: PreparedCell, report: Report) -> CellResult:
     """Run one cell; a failure becomes a failed result rather than an exception."""
     from vsbench import hardware
@@ -183,8 +206,14 @@ def run_suite(
             config = cell_config(spec, profile, cell)
             roles = {r: getattr(cell, r) for r in ("train", "val", "test") if getattr(cell, r)}
             data_hashes = {role: ready[name].data_hash for role, name in roles.items()}
+            code = {name: provenance.plugin_code(name) for name in plugins_used(spec, cell)}
             key = cache.content_key(
-                {"config": config, "data": data_hashes, "vsbench": vsbench.__version__}
+                {
+                    "config": config,
+                    "data": data_hashes,
+                    "vsbench": vsbench.__version__,
+                    "plugins": code,
+                }
             )
             cell_folder = cache.cells_dir() / key
             finished = cell_folder / "result.json"

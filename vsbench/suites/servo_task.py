@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from vsbench.errors import UsageError
-from vsbench.leaderboard.results import MetricValue
+from vsbench.suites.results import MetricValue
 
 if TYPE_CHECKING:
     from vsbench.suites.runner import PreparedCell
@@ -33,6 +33,7 @@ if TYPE_CHECKING:
 PARAMS = ("method", "scenarios", "data", "fit", "options", "servo")
 DEFAULT_SCENARIOS = ("proximal", "distal")
 PLOTTED_EPISODES = 2
+SERVO_SCENE = "tabletop"  # the scene every servo cell runs in
 
 
 def _params(cell: CellSpec, profile: str | None = None) -> dict[str, Any]:
@@ -51,7 +52,7 @@ def _params(cell: CellSpec, profile: str | None = None) -> dict[str, Any]:
 def check_servo(cell: CellSpec) -> list[str]:
     """Every problem with a servo cell's names, without running anything."""
     from vsbench import plugins
-    from vsbench.scenes import preset_ranges
+    from vsbench.offsets import preset_ranges
     from vsbench.servo.control import ServoSettings
     from vsbench.suites.spec import SuiteDataset
 
@@ -106,8 +107,8 @@ def _scenario_metrics(name: str, summary: dict[str, Any]) -> dict[str, MetricVal
 def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
     """Fit the cell's method, servo it from every scenario, and score the episodes."""
     from vsbench import plugins
+    from vsbench.atomic import write_json_atomic
     from vsbench.methods import weights_bytes
-    from vsbench.provenance import write_json_atomic
     from vsbench.servo.control import ServoSettings
     from vsbench.servo.plots import plot_run
     from vsbench.servo.runner import run_episodes
@@ -126,12 +127,12 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
     method.fit(
         _training_data(prepared, method, params),
         artifact,
-        profile=profile.training,
+        profile=profile,
         seed=cell.seed,
         **fit_settings,
     )
     policy = method.policy(artifact, **params.get("options", {}))
-    scene_cls = plugins.get("scene", "tabletop").obj
+    scene_cls = plugins.get("scene", SERVO_SCENE).obj
     metrics = {"size_mb": MetricValue(value=weights_bytes(artifact) / 2**20)}
     runs: dict[str, Any] = {}
     for scenario in params.get("scenarios", DEFAULT_SCENARIOS):

@@ -11,7 +11,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from vsbench.errors import UsageError
-from vsbench.leaderboard.results import MetricValue
+from vsbench.suites.results import MetricValue
 
 if TYPE_CHECKING:
     from vsbench.suites.runner import PreparedCell
@@ -21,12 +21,13 @@ Stage = Callable[[str], None]
 Outcome = tuple[dict[str, MetricValue], dict[str, Any]]
 
 
-def _offline_metrics(scores: dict[str, Any]) -> dict[str, MetricValue]:
-    n = int(scores["n"])
+def _offline_metrics(
+    rl: float, median_t_m: float, median_r_rad: float, n: int
+) -> dict[str, MetricValue]:
     return {
-        "rl": MetricValue(value=scores["rl"], n=n),
-        "median_t": MetricValue(value=scores["median_t_m"], n=n),
-        "median_r": MetricValue(value=scores["median_r_rad"], n=n),
+        "rl": MetricValue(value=rl, n=n),
+        "median_t": MetricValue(value=median_t_m, n=n),
+        "median_r": MetricValue(value=median_r_rad, n=n),
     }
 
 
@@ -41,7 +42,9 @@ def run_constant(prepared: PreparedCell, stage: Stage) -> Outcome:
     mean = np.asarray(load_dataset(prepared.datasets["train"]).labels, dtype=np.float64).mean(0)
     test = load_dataset(prepared.datasets["test"])
     scores = constant_predictor_metrics(mean, test.labels)
-    metrics = _offline_metrics(scores)
+    metrics = _offline_metrics(
+        scores["rl"], scores["median_t_m"], scores["median_r_rad"], int(scores["n"])
+    )
     metrics["params"] = MetricValue(value=0.0)
     return metrics, {"weights": "none: the training set's mean label", "label_mean": mean.tolist()}
 
@@ -69,11 +72,11 @@ def run_regression(prepared: PreparedCell, stage: Stage) -> Outcome:
         shutil.rmtree(run)
     train_set = training_pairs(prepared.datasets["train"], params.pop("train_pairs", None))
     stage("train")
-    summary = train(
+    trained = train(
         cell.encoder,
         train_set,
         run,
-        profile=prepared.profile.training,
+        schedule=prepared.profile.training,
         val_data=prepared.datasets.get("val"),
         seed=cell.seed,
         loss=cell.loss,
@@ -82,20 +85,16 @@ def run_regression(prepared: PreparedCell, stage: Stage) -> Outcome:
     )
     stage("evaluate")
     scores = evaluate(run, prepared.datasets["test"])
-    metrics = _offline_metrics(scores)
+    metrics = _offline_metrics(scores.rl, scores.median_t_m, scores.median_r_rad, scores.n)
     metrics["params"] = MetricValue(value=float(parameter_count(cell.encoder)))
-    metrics["train_time"] = MetricValue(value=summary["wall_s"])
-    epochs = (
-        summary["provenance"]["profile"]["epochs"]
-        + summary["provenance"]["profile"]["finetune_epochs"]
-    )
-    metrics["train_samples"] = MetricValue(value=float(len(train_set) * epochs))
-    metrics["inference_ms"] = MetricValue(value=scores["ms_per_pair_batch1"])
+    metrics["train_time"] = MetricValue(value=trained.wall_s)
+    metrics["train_samples"] = MetricValue(value=float(len(train_set) * trained.epochs))
+    metrics["inference_ms"] = MetricValue(value=scores.ms_per_pair_batch1)
     weights = {
-        **summary["provenance"]["model"],
-        "precision": summary["provenance"]["precision"],
-        "best_epoch": summary["best_epoch"],
-        "train_samples_per_s": summary["train_samples_per_s"],
+        **trained.model,
+        "precision": trained.precision,
+        "best_epoch": trained.best_epoch,
+        "train_samples_per_s": trained.train_samples_per_s,
         "run": f"cells/{prepared.key}/run",  # under VSBENCH_HOME
     }
     return metrics, weights

@@ -21,10 +21,12 @@ from typing import Any
 import numpy as np
 import torch
 
+from vsbench.atomic import write_json_atomic
 from vsbench.errors import UsageError
-from vsbench.provenance import git_commit, versions, write_json_atomic
+from vsbench.profiles import TrainingSchedule, get_profile
+from vsbench.provenance import git_commit, versions
 from vsbench.training.precision import resolve_precision
-from vsbench.training.profiles import TrainingProfile, get_profile
+from vsbench.training.results import TRAIN_FILE, EvalResult, TrainResult
 
 
 def _dataset(data: Any) -> tuple[Any, str]:
@@ -49,7 +51,7 @@ def train(
     data: str | Path | Any,
     out: str | Path,
     *,
-    profile: str | TrainingProfile = "quick",
+    schedule: TrainingSchedule | None = None,
     val_data: str | Path | Any | None = None,
     seed: int = 0,
     pretrained: bool | str | Path | None = None,
@@ -67,7 +69,7 @@ def train(
     init_from: str | Path | None = None,
     max_train_pairs: int | None = None,
     **overrides: Any,
-) -> dict[str, Any]:
+) -> TrainResult:
     """Train encoder ``encoder`` with a pose head on ``data``; write the run folder ``out``.
 
     ``swap_fraction`` / ``zero_fraction``: shares of training pairs served swapped (with the
@@ -83,11 +85,12 @@ def train(
     ``PoseRegression``) let a method train other heads the same way, e.g. a domain classifier.
 
     ``data`` / ``val_data``: dataset folders or dataset objects; without ``val_data`` the
-    profile's ``val_fraction`` of ``data`` (a seeded split) validates. ``overrides`` replace
-    profile fields (``epochs``, ``finetune_epochs``, ``batch_size``, ``lr``, ``loss``, ...).
-    ``pretrained`` / ``allow_random_init`` default to the profile's. ``accelerator``,
+    schedule's ``val_fraction`` of ``data`` (a seeded split) validates. ``schedule`` defaults
+    to the quick profile's (``vsbench.profiles``); ``overrides`` replace its fields
+    (``epochs``, ``finetune_epochs``, ``batch_size``, ``lr``, ``loss``, ...).
+    ``pretrained`` / ``allow_random_init`` default to the schedule's. ``accelerator``,
     ``devices``, ``strategy`` and ``num_nodes`` go to Lightning as they are. Returns the
-    content of ``train.json``.
+    record that is also written to ``train.json``.
     """
     import pytorch_lightning as pl
 
@@ -107,11 +110,8 @@ def train(
     from vsbench.training.module import BestAndFinetune, PoseRegression, Throughput
 
     started = time.time()
-    settings = get_profile(profile) if isinstance(profile, str) else profile
-    unknown = sorted(set(overrides) - set(settings.to_dict()))
-    if unknown:
-        raise UsageError(f"unknown training setting '{unknown[0]}'")
-    settings = settings.with_overrides(**overrides)
+    base = schedule if schedule is not None else get_profile("quick").training
+    settings = base.with_overrides(**overrides)
     if settings.epochs < 1 or settings.finetune_epochs < 0 or settings.batch_size < 1:
         raise UsageError(
             f"epochs must be >= 1, finetune_epochs >= 0 and batch_size >= 1 (got "
@@ -161,7 +161,7 @@ def train(
         "heads": heads if isinstance(heads, dict) else list(heads),
         "precision": precision,
         "seed": seed,
-        "profile": settings.to_dict(),
+        "schedule": settings.to_dict(),
         "augmentation": {"swap_fraction": swap_fraction, "zero_fraction": zero_fraction},
         "max_train_pairs": max_train_pairs,
         "init_from": None if init_from is None else str(init_from),
@@ -228,23 +228,28 @@ def train(
         trainer.fit(module, train_loader, val_loader)
 
     constant = constant_predictor_metrics(label_mean, val_set.labels)
-    summary = {
-        "encoder": encoder,
-        "checkpoint": "best.safetensors",
-        "best_epoch": best.best_epoch,
-        "best": best.best_metrics,
-        "constant_predictor_val": constant,
-        "history": best.history,
-        "train_samples_per_s": throughput.samples_per_s,
-        "wall_s": time.time() - started,
-        "input_mean": mean,
-        "input_std": std,
-        "label_mean": label_mean,
-        "provenance": provenance,
-    }
+    result = TrainResult(
+        run=out,
+        encoder=encoder,
+        schedule=settings,
+        precision=precision,
+        best_epoch=best.best_epoch,
+        best=best.best_metrics,
+        history=best.history,
+        constant_predictor_val=constant,
+        train_pairs=len(train_set),
+        val_pairs=len(val_set),
+        train_samples_per_s=throughput.samples_per_s,
+        wall_s=time.time() - started,
+        input_mean=mean,
+        input_std=std,
+        label_mean=label_mean,
+        model=model.provenance,
+        provenance=provenance,
+    )
     if trainer.is_global_zero:
-        write_json_atomic(out / "train.json", summary)
-    return summary
+        write_json_atomic(out / TRAIN_FILE, result.to_dict())
+    return result
 
 
 def _autocast(precision: str, device: torch.device) -> Any:
@@ -263,7 +268,7 @@ def evaluate(
     precision: str = "auto",
     device: str = "cpu",
     timing_pairs: int = 20,
-) -> dict[str, Any]:
+) -> EvalResult:
     """RL, median errors and inference time of the checkpoint in ``run`` on ``data``.
 
     ``run``: a run folder written by ``train`` (its best checkpoint) or a checkpoint path.
@@ -310,17 +315,20 @@ def evaluate(
     prediction, label = torch.cat(predictions), torch.cat(labels)
     metrics = pose_metrics(prediction, label)
     constant = constant_predictor_metrics(meta["label_mean"], label) if "label_mean" in meta else {}
-    return {
-        "encoder": meta["encoder"],
-        "checkpoint": str(checkpoint_paths(run)[0]),
-        "data": data_name,
-        **metrics,
-        "constant_rl": constant.get("rl"),
-        "constant_median_t_m": constant.get("median_t_m"),
-        "constant_median_r_rad": constant.get("median_r_rad"),
-        "ms_per_pair": 1000 * seconds / max(len(label), 1),
-        "ms_per_pair_batch1": 1000 * float(np.median(single)) if single else None,
-        "batch_size": batch_size,
-        "precision": precision,
-        "device": str(target),
-    }
+    return EvalResult(
+        encoder=meta["encoder"],
+        checkpoint=str(checkpoint_paths(run)[0]),
+        data=data_name,
+        n=metrics["n"],
+        rl=metrics["rl"],
+        median_t_m=metrics["median_t_m"],
+        median_r_rad=metrics["median_r_rad"],
+        constant_rl=constant.get("rl"),
+        constant_median_t_m=constant.get("median_t_m"),
+        constant_median_r_rad=constant.get("median_r_rad"),
+        ms_per_pair=1000 * seconds / max(len(label), 1),
+        ms_per_pair_batch1=1000 * float(np.median(single)) if single else None,
+        batch_size=batch_size,
+        precision=precision,
+        device=str(target),
+    )

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from vsbench.api import MODE_LSD, MODE_SSD, NO_MODE, get_profile, weights_bytes
 from vsbench.errors import UsageError
-from vsbench.methods import MODE_LSD, MODE_SSD, NO_MODE, weights_bytes
 from vsbench.servo.control import ServoSettings
 
 SIZE = 32
@@ -40,7 +40,9 @@ def artifacts(
 ) -> Iterator[dict[str, Path]]:
     root = tmp_path_factory.mktemp("artifacts")
     yield {
-        name: _method(name).fit(data, root / name, encoder=ENCODER, profile="smoke", seed=0, **FAST)
+        name: _method(name).fit(
+            data, root / name, encoder=ENCODER, profile=get_profile("smoke"), seed=0, **FAST
+        )
         for name in NETWORKS
     }
 
@@ -109,8 +111,8 @@ def test_cli_refuses_a_mismatched_checkpoint_with_exit_2(
     artifacts: dict[str, Path], capsys: pytest.CaptureFixture[str]
 ) -> None:
     from vsbench.cli import Parser
+    from vsbench.commands.servo import add_commands
     from vsbench.errors import VsbenchError
-    from vsbench.servo.cli import add_commands
 
     parser = Parser(prog="vsbench")
     add_commands(parser.add_subparsers(dest="command", required=True))
@@ -125,7 +127,7 @@ def test_cli_refuses_a_mismatched_checkpoint_with_exit_2(
 def test_vanilla_switch_switches_below_the_threshold_and_latches(
     artifacts: dict[str, Path],
 ) -> None:
-    from vsbench.methods import Observation
+    from vsbench.api import Observation
 
     policy = _method("vanilla_switch").policy(artifacts["vanilla_switch"], threshold=0.01)
     images = np.zeros((3, SIZE, SIZE, 3), dtype=np.uint8)
@@ -146,7 +148,7 @@ def test_vanilla_switch_switches_below_the_threshold_and_latches(
 def test_threshold_calibration_separates_the_training_sets(
     data: dict[str, Path], artifacts: dict[str, Path]
 ) -> None:
-    from vsbench_methods.methods import calibrate_threshold
+    from vsbench_methods.switches import calibrate_threshold
 
     calibration = calibrate_threshold(data["lsd"], data["ssd"])
     assert calibration["median_ssd"] < calibration["threshold"] < calibration["median_lsd"]
@@ -158,7 +160,7 @@ def test_threshold_calibration_separates_the_training_sets(
 
 
 def test_bias_calibration_zeroes_the_estimate_at_the_goal(artifacts: dict[str, Path]) -> None:
-    from vsbench.methods import Observation
+    from vsbench.api import Observation
 
     policy = _method("lsd_only").policy(artifacts["lsd_only"], calibrate_bias=True)
     rng = np.random.default_rng(0)
@@ -172,12 +174,14 @@ def test_bias_calibration_zeroes_the_estimate_at_the_goal(artifacts: dict[str, P
 
 def test_missing_training_data_is_named(tmp_path: Path, data: dict[str, Path]) -> None:
     with pytest.raises(UsageError, match="method comb trains on lsd, ssd data; missing: ssd"):
-        _method("comb").fit({"lsd": data["lsd"]}, tmp_path / "comb", encoder=ENCODER)
+        _method("comb").fit(
+            {"lsd": data["lsd"]}, tmp_path / "comb", profile=get_profile("smoke"), encoder=ENCODER
+        )
 
 
 def test_symmetric_estimate_averages_the_pair_and_its_swap(artifacts: dict[str, Path]) -> None:
+    from vsbench.api import Observation
     from vsbench.geometry import inverse_label
-    from vsbench.methods import Observation
 
     rng = np.random.default_rng(1)
     a = rng.integers(0, 255, (3, SIZE, SIZE, 3), dtype=np.uint8)
@@ -207,7 +211,7 @@ def test_learned_policies_calibrate_and_symmetrize_by_default(artifacts: dict[st
 
 
 def test_recipes_train_with_swapped_and_zero_pairs(artifacts: dict[str, Path]) -> None:
-    from vsbench_methods.methods import AUGMENTATION
+    from vsbench_methods.pose_training import AUGMENTATION
 
     for name, networks in NETWORKS.items():
         for network in networks:
@@ -232,7 +236,7 @@ def test_switches_share_the_regressors_and_fine_tune_ssd_from_lsd(
 
 
 def test_a_shared_training_runs_once(tmp_path: Path, home: Path) -> None:
-    from vsbench_methods.shared import shared_training
+    from vsbench_methods.training_cache import shared_training
 
     calls = []
 
@@ -248,7 +252,7 @@ def test_a_shared_training_runs_once(tmp_path: Path, home: Path) -> None:
 
 
 def test_a_shared_training_replaces_a_previous_copy(tmp_path: Path, home: Path) -> None:
-    from vsbench_methods.shared import shared_training
+    from vsbench_methods.training_cache import shared_training
 
     def train(folder: Path) -> None:
         folder.mkdir(parents=True)
@@ -263,7 +267,7 @@ def test_a_shared_training_replaces_a_previous_copy(tmp_path: Path, home: Path) 
 
 
 def test_a_killed_shared_training_is_redone(tmp_path: Path, home: Path) -> None:
-    from vsbench_methods.shared import shared_training
+    from vsbench_methods.training_cache import shared_training
 
     def killed(folder: Path) -> None:
         folder.mkdir(parents=True)
@@ -285,7 +289,7 @@ def test_cnn_switch_trims_its_classifier_and_ssd_regressor(
         data,
         tmp_path / "cnn_switch",
         encoder=ENCODER,
-        profile="smoke",
+        profile=get_profile("smoke"),
         seed=0,
         classifier_pairs=8,
         ssd_epochs=2,

@@ -12,8 +12,8 @@ ENCODER = "ours_tiny"
 def test_comb_cell_trains_on_lsd_and_generated_ssd_then_servos(
     data: dict[str, Path], tmp_path: Path
 ) -> None:
-    from vsbench.methods import weights_bytes
-    from vsbench.suites.profiles import get_profile
+    from vsbench.api import weights_bytes
+    from vsbench.profiles import get_profile
     from vsbench.suites.runner import PreparedCell
     from vsbench.suites.servo_task import run_servo
 

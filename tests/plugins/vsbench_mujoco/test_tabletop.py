@@ -10,7 +10,8 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
-from vsbench.scenes import PRESETS, Scene, offset_pose, sample_offsets
+from vsbench.offsets import PRESETS, offset_pose, sample_offsets
+from vsbench.scenes import Scene
 
 SIZE = 48
 

@@ -1,12 +1,16 @@
-"""The builtin fusion designs: where an encoder joins the current and the reference image."""
+"""The paper's three fusion designs: where an encoder joins the current and reference image.
+
+Each design asks the backbone for its stem and trunk at the right widths and wraps them in a
+``PairEncoder`` (``encoders.py``, which imports torch) whose ``forward`` says where the two
+images meet.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
 
-from vsbench.models.backbone import Backbone
-from vsbench.models.fusion import Fusion
+from vsbench.api import Backbone, Fusion
 
 
 class SingleFusion(Fusion):
@@ -16,24 +20,24 @@ class SingleFusion(Fusion):
     """
 
     def build(self, backbone: Backbone, pretrained: bool | str | Path = False) -> Any:
-        from vsbench.models.modules import PairEncoder
-
         stem, trunk = backbone.build(
             pretrained, image_channels=6, trunk_in_channels=backbone.stem_channels
         )
-        return PairEncoder(stem, trunk, "early", backbone.feature_channels)
+        from vsbench_builtin.encoders import SingleEncoder
+
+        return SingleEncoder(stem, trunk, backbone.feature_channels)
 
 
 class SiameseFusion(Fusion):
     """Late fusion: each image through the whole shared backbone, feature vectors concatenated."""
 
     def build(self, backbone: Backbone, pretrained: bool | str | Path = False) -> Any:
-        from vsbench.models.modules import PairEncoder
-
         stem, trunk = backbone.build(
             pretrained, image_channels=3, trunk_in_channels=backbone.stem_channels
         )
-        return PairEncoder(stem, trunk, "late", 2 * backbone.feature_channels)
+        from vsbench_builtin.encoders import SiameseEncoder
+
+        return SiameseEncoder(stem, trunk, 2 * backbone.feature_channels)
 
 
 class OursFusion(Fusion):
@@ -44,9 +48,9 @@ class OursFusion(Fusion):
     """
 
     def build(self, backbone: Backbone, pretrained: bool | str | Path = False) -> Any:
-        from vsbench.models.modules import PairEncoder
-
         stem, trunk = backbone.build(
             pretrained, image_channels=3, trunk_in_channels=2 * backbone.stem_channels
         )
-        return PairEncoder(stem, trunk, "mid", backbone.feature_channels)
+        from vsbench_builtin.encoders import OursEncoder
+
+        return OursEncoder(stem, trunk, backbone.feature_channels)

@@ -8,7 +8,7 @@ import json
 import pytest
 
 from vsbench.cli import Parser
-from vsbench.models.cli import add_commands
+from vsbench.commands.models import add_commands
 
 
 def run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:

@@ -26,11 +26,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     console = Console(width=max(Console().width, 140))
     console.print(terminal_table(board))
     ran = len(outcome.results) - len(outcome.reused)
+    results = "" if args.results is None else f" --results {args.results}"
     print(
         f"{len(outcome.results)} cells ({ran} ran, {len(outcome.reused)} cached) in "
         f"{outcome.wall_time_s:.1f} s; results in {outcome.results_folder}\n"
         f"publish with: vsbench leaderboard publish {outcome.spec.name} "
-        f"--profile {outcome.profile.name}"
+        f"--profile {outcome.profile.name}{results}"
     )
     for failed in outcome.failed:
         print(f"failed: {failed.cell}: {failed.error}", file=sys.stderr)
@@ -48,7 +49,9 @@ def cmd_list(args: argparse.Namespace) -> int:
 
 
 def cmd_show(args: argparse.Namespace) -> int:
-    from vsbench.suites.profiles import get_profile
+    import json
+
+    from vsbench.profiles import get_profile
     from vsbench.suites.runner import find_suite
     from vsbench.suites.spec import load_spec
 
@@ -57,34 +60,39 @@ def cmd_show(args: argparse.Namespace) -> int:
     profile = get_profile(args.profile)
     print(f"{spec.name} v{spec.version} ({path})\n{spec.description}\n")
     print(f"profile {profile.name}: {profile.description}")
-    training = profile.training
-    print(
-        f"  images {profile.image_size}², pairs {profile.pairs}, epochs {training.epochs}"
-        f" + {training.finetune_epochs} fine-tune, batch {training.batch_size}\n"
-    )
+    print(f"  {profile.summary()}\n")
     for cell in spec.all_cells():
         what = cell.encoder or ""
         print(
             f"  {cell.id:22} {cell.task:11} {what:18} loss={cell.loss} "
             f"train={cell.train} test={cell.test}"
         )
+        params = cell.params_for(profile.name)
+        if params:
+            print(f"  {'':22} params: {json.dumps(params, sort_keys=True)}")
     return 0
 
 
 def add_commands(commands: argparse._SubParsersAction) -> None:
+    from vsbench.profiles import profile_help
+
     group = commands.add_parser("suite", help="run, list and inspect benchmark suites")
     actions = group.add_subparsers(dest="suite_command", required=True)
     run = actions.add_parser("run", help="run a suite (finished cells are reused)")
     run.add_argument("suite", help="a suite name (see: vsbench suite list) or a YAML file")
-    run.add_argument("--profile", default="quick", help="smoke, quick (default) or paper")
+    run.add_argument("--profile", default="quick", help=profile_help())
     run.add_argument("--executor", default="local", help="local (default) or ray")
     run.add_argument("--jobs", type=int, default=1, help="cells run at once by the executor")
     run.add_argument("--address", help="Ray cluster address for --executor ray")
-    run.add_argument("--results", type=Path, help="results root (default: the vsbench cache)")
+    run.add_argument(
+        "--results",
+        type=Path,
+        help="results root; cells land in ROOT/<suite>/<profile> (default: the vsbench home)",
+    )
     run.set_defaults(handler=cmd_run)
     listing = actions.add_parser("list", help="every registered suite")
     listing.set_defaults(handler=cmd_list)
     show = actions.add_parser("show", help="a suite's cells under a profile")
     show.add_argument("suite")
-    show.add_argument("--profile", default="quick")
+    show.add_argument("--profile", default="quick", help=profile_help())
     show.set_defaults(handler=cmd_show)

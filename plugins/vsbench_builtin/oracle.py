@@ -9,8 +9,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from vsbench.hookspecs import Register, hookimpl
-from vsbench.methods import NO_MODE, Method, Policy
+from vsbench.api import NO_MODE, Estimate, Method, Observation, Policy, Profile, UsageError
 
 
 class OraclePolicy(Policy):
@@ -19,8 +18,6 @@ class OraclePolicy(Policy):
 
     def __init__(self, noise_t: float = 0.0, noise_r: float = 0.0, seed: int = 0) -> None:
         import numpy as np
-
-        from vsbench.errors import UsageError
 
         for name, value in (("noise_t", noise_t), ("noise_r", noise_r)):
             if not (isinstance(value, (int, float)) and np.isfinite(value) and value >= 0):
@@ -35,10 +32,8 @@ class OraclePolicy(Policy):
 
         self._rng = np.random.default_rng(self.seed)
 
-    def estimate(self, observation: Any) -> Any:
+    def estimate(self, observation: Observation) -> Estimate:
         import numpy as np
-
-        from vsbench.methods import Estimate
 
         truth = np.asarray(observation.truth, dtype=np.float64)
         sigma = np.array([self.noise_t] * 3 + [self.noise_r] * 3)
@@ -60,8 +55,8 @@ class OracleMethod(Method):
         data: dict[str, Path],
         out: Path,
         *,
+        profile: Profile | None = None,
         encoder: str = "",
-        profile: Any = None,
         seed: int = 0,
         **settings: Any,
     ) -> Path:
@@ -71,8 +66,3 @@ class OracleMethod(Method):
         if artifact is not None:
             self.read_artifact(artifact)
         return OraclePolicy(**options)
-
-
-@hookimpl
-def register_methods(register: Register) -> None:
-    register("oracle", OracleMethod)

@@ -26,6 +26,7 @@ def _devices(value: str) -> int | str:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    from vsbench.profiles import get_profile
     from vsbench.training.train import train
 
     overrides = {
@@ -36,11 +37,11 @@ def cmd_train(args: argparse.Namespace) -> int:
         "loss": args.loss,
         "num_workers": args.num_workers,
     }
-    summary = train(
+    result = train(
         args.encoder,
         args.data,
         args.out,
-        profile=args.profile,
+        schedule=get_profile(args.profile).training,
         val_data=args.val_data,
         seed=args.seed,
         pretrained=None if args.pretrained is None else _pretrained(args.pretrained),
@@ -57,15 +58,13 @@ def cmd_train(args: argparse.Namespace) -> int:
         max_train_pairs=args.max_train_pairs,
         **overrides,
     )
-    best = summary["best"]
-    constant = summary["constant_predictor_val"]
+    best = result.best
     print(
-        f"{args.encoder}: best epoch {summary['best_epoch']}, validation RL "
-        f"{best.get('val_rl', float('nan')):.6f} (constant predictor {constant['rl']:.6f}), "
+        f"{args.encoder}: best epoch {result.best_epoch}, validation RL {result.val_rl:.6f} "
+        f"(constant predictor {result.constant_predictor_val['rl']:.6f}), "
         f"median {best.get('val_median_t_m', float('nan')):.4f} m / "
         f"{best.get('val_median_r_rad', float('nan')):.4f} rad; "
-        f"{summary['train_samples_per_s']:.1f} samples/s "
-        f"({summary['provenance']['precision']}); wrote {args.out}"
+        f"{result.train_samples_per_s:.1f} samples/s ({result.precision}); wrote {args.out}"
     )
     return 0
 
@@ -73,7 +72,7 @@ def cmd_train(args: argparse.Namespace) -> int:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from vsbench.training.train import evaluate
 
-    result = evaluate(
+    scores = evaluate(
         args.run,
         args.data,
         batch_size=args.batch_size,
@@ -81,30 +80,37 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         device=args.device,
     )
     if args.json:
-        print(json.dumps(result, indent=2))
+        print(json.dumps(scores.to_dict(), indent=2))
         return 0
-    print(f"{result['encoder']} on {result['data']} ({result['n']} pairs, {result['precision']})")
-    print(f"  RL            {result['rl']:.6f}   (constant predictor {result['constant_rl']:.6f})")
-    print(f"  median t err  {result['median_t_m']:.4f} m")
-    print(f"  median r err  {result['median_r_rad']:.4f} rad")
+    constant = "—" if scores.constant_rl is None else f"{scores.constant_rl:.6f}"
+    batch1 = "—" if scores.ms_per_pair_batch1 is None else f"{scores.ms_per_pair_batch1:.2f}"
+    print(f"{scores.encoder} on {scores.data} ({scores.n} pairs, {scores.precision})")
+    print(f"  RL            {scores.rl:.6f}   (constant predictor {constant})")
+    print(f"  median t err  {scores.median_t_m:.4f} m")
+    print(f"  median r err  {scores.median_r_rad:.4f} rad")
     print(
-        f"  inference     {result['ms_per_pair']:.2f} ms/pair at batch {result['batch_size']}, "
-        f"{result['ms_per_pair_batch1']:.2f} ms/pair at batch 1"
+        f"  inference     {scores.ms_per_pair:.2f} ms/pair at batch {scores.batch_size}, "
+        f"{batch1} ms/pair at batch 1"
     )
     return 0
 
 
 def add_commands(subparsers: Any) -> None:
     """Add ``train`` and ``evaluate`` to the top-level ``vsbench`` parser."""
+    from vsbench.profiles import profile_help, profile_names
     from vsbench.training.precision import PRECISIONS
-    from vsbench.training.profiles import PROFILES
 
     train = subparsers.add_parser("train", help="train an encoder with a pose head")
     train.add_argument("--encoder", required=True, help="e.g. ours_resnet18 (vsbench models list)")
     train.add_argument("--data", required=True, help="training dataset folder")
     train.add_argument("--val-data", help="validation dataset folder (default: split off --data)")
     train.add_argument("--out", required=True, help="run folder to write")
-    train.add_argument("--profile", default="quick", choices=list(PROFILES))
+    train.add_argument(
+        "--profile",
+        default="quick",
+        choices=profile_names(),
+        help=f"training schedule of this profile: {profile_help()}",
+    )
     train.add_argument("--epochs", type=int, help="stage-1 epochs (default: the profile's)")
     train.add_argument("--finetune-epochs", type=int, help="stage-2 epochs at the lower rate")
     train.add_argument("--batch-size", type=int)

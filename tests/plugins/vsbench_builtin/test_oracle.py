@@ -2,30 +2,16 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from vsbench.errors import UsageError
+from vsbench.profiles import get_profile
 from vsbench.servo.control import ServoSettings
 
 SIZE = 32
-
-
-@pytest.fixture(scope="module", autouse=True)
-def oracle_registered() -> Iterator[None]:
-    """The oracle, registered by hand where its entry point has not registered it."""
-    import vsbench.oracle
-    from vsbench import plugins
-
-    added = "oracle" not in plugins.registries()["method"].names()
-    if added:
-        plugins.host().register_plugin(vsbench.oracle, "oracle_test")
-    yield
-    if added:
-        plugins.host().unregister_plugin("oracle_test")
 
 
 def _servo(episodes: int, steps: int, seed: int = 0, **options: float):
@@ -44,8 +30,9 @@ def _servo(episodes: int, steps: int, seed: int = 0, **options: float):
 
 
 def test_registered_as_a_method() -> None:
+    from vsbench_builtin.oracle import OracleMethod
+
     from vsbench import plugins
-    from vsbench.oracle import OracleMethod
 
     entry = plugins.get("method", "oracle")
     assert entry.obj is OracleMethod
@@ -89,8 +76,9 @@ def test_same_seed_same_run() -> None:
 
 
 def test_artifact_of_another_method_is_refused(tmp_path: Path) -> None:
+    from vsbench_builtin.oracle import OracleMethod
+
     from vsbench.methods import Method
-    from vsbench.oracle import OracleMethod
 
     class Other(Method):
         name = "lsd_only"
@@ -98,12 +86,12 @@ def test_artifact_of_another_method_is_refused(tmp_path: Path) -> None:
     folder = Other().write_artifact(tmp_path / "other", {"models": {}})
     with pytest.raises(UsageError, match="trained for method 'lsd_only', not 'oracle'"):
         OracleMethod().policy(folder)
-    own = OracleMethod().fit({}, tmp_path / "own")
+    own = OracleMethod().fit({}, tmp_path / "own", profile=get_profile("smoke"))
     assert OracleMethod().policy(own).noise_t == 0.0
 
 
 def test_negative_noise_is_refused() -> None:
-    from vsbench.oracle import OracleMethod
+    from vsbench_builtin.oracle import OracleMethod
 
     with pytest.raises(UsageError, match="noise_t must be a number >= 0"):
         OracleMethod().policy(None, noise_t=-1.0)

@@ -13,29 +13,20 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from vsbench import __version__
-from vsbench.data import format as fmt
-from vsbench.data.cache import content_key, home
+from vsbench.api import __version__, content_key, locked, vsbench_home
 
 RUN = "run"
 
 
 def networks_dir() -> Path:
     """The folder of shared trainings, one per content key."""
-    return home() / "networks"
-
-
-def dataset_key(path: Path) -> str:
-    """The content key a dataset folder's manifest records."""
-    return str(fmt.read_manifest(Path(path))["key"])
+    return vsbench_home() / "networks"
 
 
 def shared_training(identity: dict[str, Any], out: Path, train: Callable[[Path], Any]) -> bool:
     """Copy the run of ``identity`` into ``out``, calling ``train(folder)`` first if no run
     has it yet. Returns whether it trained. Concurrent callers wait for one another; a killed
     training leaves nothing that counts as done."""
-    from vsbench.data.generate import locked
-
     folder = networks_dir() / content_key({**identity, "vsbench": __version__})
     folder.mkdir(parents=True, exist_ok=True)
     done = folder / RUN

@@ -20,8 +20,9 @@ def cmd_show(args: argparse.Namespace) -> int:
 
 
 def cmd_publish(args: argparse.Namespace) -> int:
+    from vsbench.leaderboard import FORMATS
     from vsbench.leaderboard.publish import load_board
-    from vsbench.leaderboard.render import FORMATS, publish
+    from vsbench.leaderboard.render import publish
     from vsbench.suites.cache import ensure_writable
 
     formats = [f.strip() for f in args.formats.split(",") if f.strip()]
@@ -39,7 +40,7 @@ def cmd_publish(args: argparse.Namespace) -> int:
 
 
 def add_commands(commands: argparse._SubParsersAction) -> None:
-    from vsbench.leaderboard.render import FORMATS
+    from vsbench.leaderboard import FORMATS
 
     group = commands.add_parser("leaderboard", help="show and publish leaderboards of suites")
     actions = group.add_subparsers(dest="leaderboard_command", required=True)
@@ -50,7 +51,12 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
         action = actions.add_parser(name, help=helptext)
         action.add_argument("name", help="suite name, e.g. cnn_design")
         action.add_argument("--profile", default="quick", help="profile the suite ran with")
-        action.add_argument("--results", type=Path, help="results folder (default: the cache)")
+        action.add_argument(
+            "--results",
+            type=Path,
+            help="the results root a suite ran with (--results of suite run), or its "
+            "<suite>/<profile> folder (default: the vsbench home)",
+        )
         action.set_defaults(handler=handler)
         if name == "publish":
             action.add_argument("--formats", default=",".join(FORMATS), help="comma list")

@@ -28,7 +28,7 @@ def _positive_int(flag: str):  # type: ignore[no-untyped-def]
 def scenario_from(text: str, overrides: list[str] | None) -> Any:
     """A preset name, or comma-separated ``AXIS=MIN:MAX`` ranges (unnamed axes 0); ``--range``
     options replace components of either."""
-    from vsbench.scenes import parse_range, preset_ranges, resolve_ranges
+    from vsbench.offsets import parse_range, preset_ranges, resolve_ranges
 
     if "=" in text:
         base = resolve_ranges(dict(parse_range(part) for part in text.split(",") if part.strip()))
@@ -83,7 +83,7 @@ def cmd_servo(args: argparse.Namespace) -> int:
         options=parse_options(args.option),
     )
     if args.out:
-        from vsbench.provenance import write_json_atomic
+        from vsbench.atomic import write_json_atomic
 
         write_json_atomic(Path(args.out), run.to_dict(traces=True))
     if args.plots:
@@ -118,7 +118,7 @@ def _print_summary(run: Any, scenario: str) -> None:
 
 def add_commands(subparsers: Any) -> None:
     """Add the ``servo`` command to the top-level ``vsbench`` parser."""
-    from vsbench.scenes import PRESETS
+    from vsbench.offsets import PRESETS
 
     servo = subparsers.add_parser(
         "servo",

@@ -13,7 +13,7 @@ from vsbench.errors import VsbenchError
 
 def servo_main(argv: list[str]) -> int:
     """Parse and run like ``vsbench.cli.main`` does, with the servo command added."""
-    from vsbench.servo.cli import add_commands
+    from vsbench.commands.servo import add_commands
 
     parser = Parser(prog="vsbench")
     add_commands(parser.add_subparsers(dest="command", required=True))

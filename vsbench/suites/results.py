@@ -7,8 +7,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from vsbench.atomic import write_json_atomic
 from vsbench.errors import UsageError
-from vsbench.provenance import write_json_atomic
 
 SCHEMA_VERSION = 1
 

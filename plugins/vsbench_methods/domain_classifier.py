@@ -13,7 +13,7 @@ from typing import Any
 
 import torch
 
-from vsbench.training.module import PoseRegression
+from vsbench.api import PoseRegression, Profile, images_to_input, train
 
 MODE_HEAD = "mode"
 POSE_HEAD = "pose"
@@ -37,8 +37,6 @@ class JointRegression(PoseRegression):
         self._val_domains: list[torch.Tensor] = []
 
     def _outputs(self, current: torch.Tensor, reference: torch.Tensor) -> dict[str, torch.Tensor]:
-        from vsbench.models.modules import images_to_input
-
         return self.model(images_to_input(current), images_to_input(reference))
 
     def training_step(self, batch: tuple[torch.Tensor, ...], batch_idx: int) -> torch.Tensor:
@@ -84,15 +82,13 @@ def train_joint(
     *,
     with_pose: bool,
     classifier_weight: float = 1.0,
-    profile: Any = "quick",
+    profile: Profile,
     seed: int = 0,
     **overrides: Any,
-) -> dict[str, Any]:
+) -> None:
     """Train ``encoder`` with a ``mode`` classifier head (and a ``pose`` head when
     ``with_pose``) on dataset folder ``data``; write the run folder ``out``. ``overrides``
-    replace training-profile fields, as in ``train``. Returns the content of ``train.json``."""
-    from vsbench.training.train import train
-
+    replace fields of the profile's training schedule, as in ``train``."""
     heads = {MODE_HEAD: "classifier", **({POSE_HEAD: "pose"} if with_pose else {})}
 
     def make_module(model: torch.nn.Module, settings: Any) -> JointRegression:
@@ -105,11 +101,11 @@ def train_joint(
             weight_decay=settings.weight_decay,
         )
 
-    return train(
+    train(
         encoder,
         data,
         out,
-        profile=profile,
+        schedule=profile.training,
         seed=seed,
         devices=1,
         progress=False,

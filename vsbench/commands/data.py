@@ -33,7 +33,7 @@ def _seed(text: str) -> int:
 
 def cmd_generate(args: argparse.Namespace) -> int:
     from vsbench.data.generate import generate_dataset, make_spec
-    from vsbench.scenes import parse_range
+    from vsbench.offsets import parse_range
 
     ranges = dict(parse_range(text) for text in args.range or [])
     spec = make_spec(
@@ -85,7 +85,7 @@ def cmd_combine(args: argparse.Namespace) -> int:
 
 def add_commands(subparsers: Any) -> None:
     """Add the ``data`` command group to the top-level ``vsbench`` parser."""
-    from vsbench.scenes import PRESETS
+    from vsbench.offsets import PRESETS
 
     data = subparsers.add_parser("data", help="generate, check and inspect datasets of pairs")
     commands = data.add_subparsers(dest="data_command", metavar="COMMAND", required=True)

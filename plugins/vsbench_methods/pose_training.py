@@ -1,0 +1,115 @@
+"""How the learned methods train their pose networks: the recipe's defaults, one regressor
+(trained once and shared, see ``training_cache``), the LSD-then-SSD pair of a switch, and
+LSD + SSD joined into one dataset."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from vsbench.api import Profile, UsageError, content_key, datasets_dir
+from vsbench_methods.training_cache import shared_training
+
+if TYPE_CHECKING:
+    from vsbench_methods.networks import Network
+
+DEFAULT_ENCODER = "ours_resnet18"
+
+# Training defaults of every learned method's recipe (a method's ``fit`` overrides win):
+# swapped and zero-offset pairs, free to make (no renders), measured in docs/servo.md.
+AUGMENTATION = {"swap_fraction": 0.4, "zero_fraction": 0.1}
+
+
+def with_recipe(settings: dict[str, Any]) -> dict[str, Any]:
+    """``settings`` over the recipe's defaults."""
+    return {**AUGMENTATION, **settings}
+
+
+def without_none(settings: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in settings.items() if v is not None}
+
+
+def require_data(method: str, data: dict[str, Path], roles: tuple[str, ...]) -> None:
+    missing = [role for role in roles if role not in data]
+    if missing:
+        raise UsageError(
+            f"method {method} trains on {', '.join(roles)} data; missing: {', '.join(missing)}"
+        )
+
+
+def train_pose(
+    encoder: str,
+    data: Path,
+    out: Path,
+    profile: Profile,
+    seed: int,
+    init_from: tuple[Path, dict[str, Any]] | None = None,
+    **settings: Any,
+) -> dict[str, Any]:
+    """Train (or reuse, see ``shared_training``) a pose regressor into run folder ``out``.
+
+    ``init_from``: ``(run folder, its identity)`` of a regressor to start from. Returns the
+    identity of this training, for a later one to start from it."""
+    from vsbench.api import dataset_key
+
+    identity = {
+        "kind": "pose",
+        "encoder": encoder,
+        "data": dataset_key(data),
+        "schedule": profile.training.to_dict(),
+        "seed": seed,
+        "settings": {k: str(v) if isinstance(v, Path) else v for k, v in settings.items()},
+        "init_from": None if init_from is None else init_from[1],
+    }
+    start = None if init_from is None else init_from[0]
+
+    def run(folder: Path) -> None:
+        from vsbench.api import train
+
+        train(
+            encoder,
+            data,
+            folder,
+            schedule=profile.training,
+            seed=seed,
+            progress=False,
+            init_from=start,
+            **settings,
+        )
+
+    shared_training(identity, out, run)
+    return identity
+
+
+def train_lsd_then_ssd(
+    encoder: str,
+    data: dict[str, Path],
+    out: Path,
+    profile: Profile,
+    seed: int,
+    ssd_from_lsd: bool,
+    ssd_epochs: int | None,
+    settings: dict[str, Any],
+) -> None:
+    """The two regressors of a switch: ``lsd/`` on LSD pairs, then ``ssd/`` on SSD pairs,
+    fine-tuned from the LSD one when ``ssd_from_lsd`` (from scratch at CPU scale, the SSD
+    regressor barely learns: its small labels carry little signal), for ``ssd_epochs``
+    (default: the schedule's)."""
+    lsd = train_pose(encoder, data["lsd"], out / "lsd", profile, seed, **settings)
+    start = (out / "lsd", lsd) if ssd_from_lsd else None
+    ssd_settings = without_none({**settings, "epochs": ssd_epochs or settings.get("epochs")})
+    train_pose(encoder, data["ssd"], out / "ssd", profile, seed + 1, start, **ssd_settings)
+
+
+def combined(lsd: Path, ssd: Path) -> Path:
+    """LSD + SSD in one dataset, in the dataset cache (made once per pair of sources)."""
+    from vsbench.api import combine_datasets, dataset_key
+
+    keys = [dataset_key(p) for p in (lsd, ssd)]
+    return combine_datasets([lsd, ssd], datasets_dir() / f"combined-{content_key(keys)}")
+
+
+def load_networks(artifact: Path, names: list[str], precision: str) -> dict[str, Network]:
+    from vsbench_methods.networks import Network
+
+    return {name: Network(artifact / name, precision) for name in names}

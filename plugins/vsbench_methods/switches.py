@@ -1,0 +1,260 @@
+"""The switching methods: two regressors and a switch between them (``vanilla_switch``,
+``cnn_switch``), or one network with an auxiliary domain head (``implicit_switch``).
+
+Every ``fit`` writes its networks as run folders under the artifact folder (``lsd/``, ``ssd/``,
+``classifier/``, ``joint/``) beside ``method.json``, which names the method and holds any
+calibrated setting (``vanilla_switch``: ``["calibration"]["threshold"]``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from vsbench.api import MODE_SSD, Method, Observation, Profile, UsageError
+from vsbench_methods.pose_training import (
+    DEFAULT_ENCODER,
+    combined,
+    load_networks,
+    require_data,
+    train_lsd_then_ssd,
+    with_recipe,
+    without_none,
+)
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from vsbench_methods.networks import CnnPolicy
+
+
+def calibrate_threshold(lsd: Path, ssd: Path, max_pairs: int = 4000) -> dict[str, float]:
+    """The photometric-error threshold that best separates SSD from LSD training pairs.
+
+    For up to ``max_pairs`` pairs of each training set, the photometric error of (I, I*) is
+    computed; the threshold maximizes the balanced accuracy of "error below the threshold ⇔
+    an SSD pair". Returns the threshold, that accuracy and the two sets' median errors.
+    """
+    import numpy as np
+
+    from vsbench.api import load_dataset, photometric_error
+
+    def errors(path: Path) -> np.ndarray:
+        ds = load_dataset(path)
+        picks = np.linspace(0, len(ds) - 1, min(len(ds), max_pairs)).round().astype(int)
+        pairs = np.stack([ds.pair(int(i)) for i in np.unique(picks)])
+        return photometric_error(pairs[:, 0], pairs[:, 1])
+
+    small, large = errors(ssd), errors(lsd)
+    candidates = np.unique(np.concatenate([small, large]))
+    cuts = np.concatenate([candidates, [candidates[-1] * 1.0001 + 1e-12]])
+    # Balanced accuracy of "SSD ⇔ error < cut" for every cut, from sorted counts.
+    below_small = np.searchsorted(np.sort(small), cuts, side="left") / len(small)
+    below_large = np.searchsorted(np.sort(large), cuts, side="left") / len(large)
+    accuracy = 0.5 * (below_small + (1.0 - below_large))
+    best = int(np.argmax(accuracy))
+    return {
+        "threshold": float(cuts[best]),
+        "balanced_accuracy": float(accuracy[best]),
+        "median_ssd": float(np.median(small)),
+        "median_lsd": float(np.median(large)),
+    }
+
+
+class VanillaSwitch(Method):
+    """Two CNNs (LSD, SSD): the SSD one takes over below a photometric-error threshold.
+
+    The paper's "Vanilla-switch". ``fit`` calibrates the threshold with ``calibrate_threshold`` and stores it in
+    ``method.json``; ``policy(threshold=...)`` overrides it. The switch latches by default.
+    """
+
+    name = "vanilla_switch"
+    datasets = ("lsd", "ssd")
+
+    def fit(
+        self,
+        data: dict[str, Path],
+        out: Path,
+        *,
+        profile: Profile,
+        encoder: str = DEFAULT_ENCODER,
+        seed: int = 0,
+        ssd_from_lsd: bool = True,
+        ssd_epochs: int | None = None,
+        **settings: Any,
+    ) -> Path:
+        require_data(self.name, data, self.datasets)
+        out = Path(out)
+        train_lsd_then_ssd(
+            encoder, data, out, profile, seed, ssd_from_lsd, ssd_epochs, with_recipe(settings)
+        )
+        calibration = calibrate_threshold(data["lsd"], data["ssd"])
+        return self.write_artifact(
+            out, {"encoder": encoder, "networks": ["lsd", "ssd"], "calibration": calibration}
+        )
+
+    def policy(
+        self,
+        artifact: Path | None,
+        *,
+        threshold: float | None = None,
+        latch: bool = True,
+        calibrate_bias: bool = True,
+        symmetric: bool = True,
+        precision: str = "32-true",
+    ) -> CnnPolicy:
+        from vsbench_methods.policies import SwitchPolicy
+
+        contents = self.read_artifact(artifact)
+        if threshold is None:
+            threshold = contents.get("calibration", {}).get("threshold")
+        if not isinstance(threshold, (int, float)) or not threshold > 0:
+            raise UsageError(
+                f"vanilla_switch threshold must be a positive number, got {threshold!r}"
+            )
+        nets = load_networks(Path(artifact), ["lsd", "ssd"], precision)
+        for net in nets.values():
+            net.require("pose", "pose regressor")
+
+        def decide(observation: Observation) -> np.ndarray:
+            return observation.photometric < threshold
+
+        return SwitchPolicy(
+            nets, decide, bool(latch), calibrate_bias, symmetric, threshold=float(threshold)
+        )
+
+
+class CnnSwitch(Method):
+    """Three CNNs: an LSD/SSD classifier picks one of two regressors at every step.
+
+    The paper's "CNN-switch"."""
+
+    name = "cnn_switch"
+    datasets = ("lsd", "ssd")
+
+    def fit(
+        self,
+        data: dict[str, Path],
+        out: Path,
+        *,
+        profile: Profile,
+        encoder: str = DEFAULT_ENCODER,
+        seed: int = 0,
+        classifier_weight: float = 1.0,
+        classifier_epochs: int | None = None,
+        classifier_pairs: int | None = None,
+        ssd_from_lsd: bool = True,
+        ssd_epochs: int | None = None,
+        **settings: Any,
+    ) -> Path:
+        """``classifier_epochs`` and ``classifier_pairs`` (``max_train_pairs``) apply to the
+        classifier alone; ``ssd_epochs`` to the SSD regressor alone."""
+        from vsbench_methods.domain_classifier import train_joint
+
+        require_data(self.name, data, self.datasets)
+        out = Path(out)
+        train_lsd_then_ssd(
+            encoder, data, out, profile, seed, ssd_from_lsd, ssd_epochs, with_recipe(settings)
+        )
+        train_joint(
+            encoder,
+            combined(data["lsd"], data["ssd"]),
+            out / "classifier",
+            with_pose=False,
+            classifier_weight=classifier_weight,
+            profile=profile,
+            seed=seed + 2,
+            **with_recipe(
+                without_none(
+                    {
+                        **settings,
+                        "epochs": classifier_epochs or settings.get("epochs"),
+                        "max_train_pairs": classifier_pairs or settings.get("max_train_pairs"),
+                    }
+                )
+            ),
+        )
+        return self.write_artifact(
+            out, {"encoder": encoder, "networks": ["lsd", "ssd", "classifier"]}
+        )
+
+    def policy(
+        self,
+        artifact: Path | None,
+        *,
+        latch: bool = False,
+        calibrate_bias: bool = True,
+        symmetric: bool = True,
+        precision: str = "32-true",
+    ) -> CnnPolicy:
+        from vsbench_methods.policies import SwitchPolicy
+
+        self.read_artifact(artifact)
+        nets = load_networks(Path(artifact), ["lsd", "ssd", "classifier"], precision)
+        nets["lsd"].require("pose", "LSD regressor")
+        nets["ssd"].require("pose", "SSD regressor")
+        classifier = nets.pop("classifier")
+        classifier.require("mode", "classifier")
+
+        def decide(observation: Observation) -> np.ndarray:
+            logits = classifier.outputs(observation.current, observation.reference)["mode"]
+            return logits.argmax(axis=1) == MODE_SSD
+
+        policy = SwitchPolicy(
+            nets, decide, bool(latch), calibrate_bias, symmetric, classifier=str(classifier.run)
+        )
+        return policy
+
+
+class ImplicitSwitch(Method):
+    """One CNN on LSD + SSD with an auxiliary 2-way domain head, trained jointly.
+
+    The paper's "Implicit-switch": no explicit switch at run time; the domain head's answer is
+    reported as the mode."""
+
+    name = "implicit_switch"
+    datasets = ("lsd", "ssd")
+
+    def fit(
+        self,
+        data: dict[str, Path],
+        out: Path,
+        *,
+        profile: Profile,
+        encoder: str = DEFAULT_ENCODER,
+        seed: int = 0,
+        classifier_weight: float = 0.1,
+        **settings: Any,
+    ) -> Path:
+        from vsbench_methods.domain_classifier import train_joint
+
+        require_data(self.name, data, self.datasets)
+        out = Path(out)
+        train_joint(
+            encoder,
+            combined(data["lsd"], data["ssd"]),
+            out / "joint",
+            with_pose=True,
+            classifier_weight=classifier_weight,
+            profile=profile,
+            seed=seed,
+            **with_recipe(settings),
+        )
+        return self.write_artifact(out, {"encoder": encoder, "networks": ["joint"]})
+
+    def policy(
+        self,
+        artifact: Path | None,
+        *,
+        calibrate_bias: bool = True,
+        symmetric: bool = True,
+        precision: str = "32-true",
+    ) -> CnnPolicy:
+        from vsbench_methods.policies import ImplicitPolicy
+
+        self.read_artifact(artifact)
+        nets = load_networks(Path(artifact), ["joint"], precision)
+        nets["joint"].require("pose", "pose head")
+        nets["joint"].require("mode", "auxiliary domain head")
+
+        return ImplicitPolicy(nets, calibrate_bias, symmetric)

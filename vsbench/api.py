@@ -1,0 +1,145 @@
+"""The public plugin API: the one module a vsbench plugin imports.
+
+Everything a plugin needs is here: ``hookimpl`` and the ``Register`` type of the hooks, the
+base classes of each kind of plugin, the types they exchange, and the services a plugin
+legitimately uses (train a network, load or combine a dataset, lock a cache folder, write
+JSON atomically, read and write a method artifact). Every other vsbench module is internal
+and may change between releases; the names here change only with a note in the changelog.
+
+Importing this module is cheap (no torch, numpy, pydantic or yaml), so that
+``vsbench plugins list`` stays fast. The names listed in ``_LAZY`` load their module on first
+use: ``from vsbench.api import train`` imports the training stack. In a module that your hook
+imports, import such names inside the functions that use them (as the builtin plugins do).
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from vsbench import __version__
+from vsbench.atomic import atomic_write, write_json_atomic, write_text_atomic
+from vsbench.data.cache import content_key, datasets_dir, locked
+from vsbench.data.cache import home as vsbench_home
+from vsbench.errors import PluginError, UsageError, VsbenchError
+from vsbench.hookspecs import Register, hookimpl
+from vsbench.methods import (
+    ARTIFACT_FILE,
+    MODE_LSD,
+    MODE_NAMES,
+    MODE_SSD,
+    NO_MODE,
+    Estimate,
+    Method,
+    Observation,
+    Policy,
+    weights_bytes,
+)
+from vsbench.models.backbone import (
+    IMAGENET_MEAN,
+    IMAGENET_STD,
+    Backbone,
+    WeightsNotFoundError,
+    find_cached_file,
+    load_part,
+    load_weights_file,
+    widen_conv,
+)
+from vsbench.models.fusion import Fusion
+from vsbench.models.head import Head
+from vsbench.profiles import Profile, TrainingSchedule, get_profile
+from vsbench.scenes import Randomization, Scene
+from vsbench.suites.executors import CellFunction, Executor
+from vsbench.training.results import EvalResult, TrainResult
+
+# name -> module that defines it; loaded on first access (these modules import torch/numpy).
+_LAZY: dict[str, str] = {
+    # training and evaluation
+    "train": "vsbench.training.train",
+    "evaluate": "vsbench.training.train",
+    "PoseRegression": "vsbench.training.module",
+    "resolve_precision": "vsbench.training.precision",
+    # models
+    "PairEncoder": "vsbench.models.modules",
+    "PairModel": "vsbench.models.modules",
+    "images_to_input": "vsbench.models.modules",
+    "create_encoder": "vsbench.models.factory",
+    "create_model": "vsbench.models.factory",
+    "load_checkpoint": "vsbench.models.checkpoint",
+    "save_checkpoint": "vsbench.models.checkpoint",
+    "load_weights": "vsbench.models.checkpoint",
+    # datasets
+    "load_dataset": "vsbench.data.dataset",
+    "combine_datasets": "vsbench.data.combine",
+    "dataset_key": "vsbench.data.format",
+    # geometry and metrics
+    "inverse_label": "vsbench.geometry",
+    "relative_pose_label": "vsbench.geometry",
+    "photometric_error": "vsbench.servo.metrics",
+    "pose_metrics": "vsbench.metrics",
+    # suite results
+    "MetricValue": "vsbench.suites.results",
+}
+
+__all__ = [
+    "ARTIFACT_FILE",
+    "IMAGENET_MEAN",
+    "IMAGENET_STD",
+    "MODE_LSD",
+    "MODE_NAMES",
+    "MODE_SSD",
+    "NO_MODE",
+    "Backbone",
+    "CellFunction",
+    "Estimate",
+    "EvalResult",
+    "Executor",
+    "Fusion",
+    "Head",
+    "Method",
+    "Observation",
+    "PluginError",
+    "Policy",
+    "Profile",
+    "Randomization",
+    "Register",
+    "Scene",
+    "TrainResult",
+    "TrainingSchedule",
+    "UsageError",
+    "VsbenchError",
+    "WeightsNotFoundError",
+    "__version__",
+    "atomic_write",
+    "content_key",
+    "datasets_dir",
+    "find_cached_file",
+    "get_profile",
+    "hookimpl",
+    "load_part",
+    "load_weights_file",
+    "locked",
+    "vsbench_home",
+    "weights_bytes",
+    "widen_conv",
+    "write_json_atomic",
+    "write_text_atomic",
+    *_LAZY,
+]
+
+
+def __getattr__(name: str) -> Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'vsbench.api' has no attribute '{name}'")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later lookups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
+
+
+if TYPE_CHECKING:
+    pass
