@@ -8,13 +8,12 @@ functions that need it, so the preset names are cheap to list.
 
 from __future__ import annotations
 
-import difflib
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from vsbench.errors import UsageError
+from vsbench.errors import UsageError, unknown_choice
 
 if TYPE_CHECKING:
     import numpy as np
@@ -84,11 +83,7 @@ def preset_ranges(name: str) -> OffsetRanges:
     try:
         return PRESETS[name]
     except KeyError:
-        close = difflib.get_close_matches(name, list(PRESETS), n=1)
-        hint = f"; did you mean {close[0]}?" if close else ""
-        raise UsageError(
-            f"unknown offset preset '{name}'{hint} (allowed: {', '.join(PRESETS)})"
-        ) from None
+        raise unknown_choice("offset preset", name, list(PRESETS)) from None
 
 
 def parse_range(text: str) -> tuple[str, tuple[float, float]]:

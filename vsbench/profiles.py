@@ -7,11 +7,10 @@ what a method does. This module imports nothing heavy, so the help text can list
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
-from vsbench.errors import UsageError
+from vsbench.errors import unknown_choice
 
 ROLES = ("train", "val", "test")
 
@@ -42,11 +41,7 @@ class TrainingSchedule:
         known = list(self.to_dict())
         unknown = sorted(set(overrides) - set(known))
         if unknown:
-            close = difflib.get_close_matches(unknown[0], sorted(known), n=1)
-            hint = f"; did you mean {close[0]}?" if close else ""
-            raise UsageError(
-                f"unknown training setting '{unknown[0]}'{hint} (allowed: {', '.join(known)})"
-            )
+            raise unknown_choice("training setting", unknown[0], known)
         return replace(self, **{k: v for k, v in overrides.items() if v is not None})
 
 
@@ -145,8 +140,4 @@ def get_profile(name: str) -> Profile:
     try:
         return PROFILES[name]
     except KeyError:
-        close = difflib.get_close_matches(name, list(PROFILES), n=1)
-        hint = f"; did you mean {close[0]}?" if close else ""
-        raise UsageError(
-            f"unknown profile '{name}'{hint} (allowed: {', '.join(PROFILES)})"
-        ) from None
+        raise unknown_choice("profile", name, list(PROFILES)) from None
