@@ -1,11 +1,13 @@
 import json
 import subprocess
 import sys
+import textwrap
 import types
+from pathlib import Path
 
 import pytest
 
-from vsbench import hookimpl, plugins
+from vsbench import hookimpl, notices, plugins
 from vsbench.errors import PluginError, UnknownNameError
 from vsbench.models.backbone import Backbone
 
@@ -132,3 +134,205 @@ def test_suite_path_must_exist(add_plugin, tmp_path):
     add_plugin(types.SimpleNamespace(register_suite_paths=register_suite_paths), "suites")
     with pytest.raises(PluginError, match=r"plugin 'suites' registered suite path .*missing"):
         plugins.registries()
+
+
+# ------------------------------------------------------------- hook functions pluggy ignores
+
+
+def entry_point_plugin(root: Path, monkeypatch: pytest.MonkeyPatch, name: str, source: str):
+    """Install ``source`` as module ``vsbench_<name>_plugin`` of a distribution whose entry point
+    in group ``vsbench`` is ``name``, found on sys.path here and by child processes."""
+    module = f"vsbench_{name}_plugin"
+    (root / module).mkdir(parents=True)
+    (root / module / "__init__.py").write_text(textwrap.dedent(source))
+    info = root / f"{module}-0.1.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {module}\nVersion: 0.1\n")
+    (info / "entry_points.txt").write_text(f"[vsbench]\n{name} = {module}\n")
+    monkeypatch.syspath_prepend(str(root))
+    monkeypatch.setenv("PYTHONPATH", str(root))
+    monkeypatch.setenv("VSBENCH_PLUGINS", f"builtin,{name}")
+
+
+HOOKS = "(hooks: register_backbones, register_fusions, register_heads, register_methods, "
+
+
+def test_a_misspelt_hook_is_one_line_with_did_you_mean(add_plugin):
+    @hookimpl
+    def register_backbone(register):
+        register("little", Little)
+
+    with pytest.raises(PluginError) as error:
+        add_plugin(types.SimpleNamespace(register_backbone=register_backbone), "typo")
+    message = str(error.value)
+    assert "\n" not in message
+    assert message.startswith(
+        "plugin 'typo' defines register_backbone, which is not a vsbench hook; "
+        "did you mean register_backbones? " + HOOKS
+    )
+
+
+def test_a_misspelt_hook_without_hookimpl_is_caught_too(add_plugin):
+    def register_scene(register):
+        pass
+
+    with pytest.raises(PluginError, match=r"register_scene, .*did you mean register_scenes\?"):
+        add_plugin(types.SimpleNamespace(register_scene=register_scene), "typo")
+
+
+def test_a_hook_without_hookimpl_says_how_to_fix_it(add_plugin):
+    def register_backbones(register):
+        register("little", Little)
+
+    with pytest.raises(PluginError) as error:
+        add_plugin(types.SimpleNamespace(register_backbones=register_backbones), "unmarked")
+    message = str(error.value)
+    assert "\n" not in message
+    assert message.startswith("plugin 'unmarked': register_backbones lacks the @hookimpl")
+    assert "from vsbench.api import hookimpl" in message
+
+
+class ObjectPlugin:
+    """A plugin object whose hooks are methods."""
+
+    @hookimpl
+    def register_backbone(self, register):
+        register("little", Little)
+
+
+class UnmarkedObjectPlugin:
+    def register_heads(self, register):
+        pass
+
+
+@pytest.mark.parametrize(
+    ("plugin", "expected"),
+    [
+        (ObjectPlugin(), r"defines register_backbone, .*did you mean register_backbones\?"),
+        (UnmarkedObjectPlugin(), r"register_heads lacks the @hookimpl decorator"),
+        (ObjectPlugin, r"defines register_backbone, .*did you mean register_backbones\?"),
+    ],
+)
+def test_methods_of_a_plugin_object_are_checked(add_plugin, plugin, expected):
+    with pytest.raises(PluginError, match=expected):
+        add_plugin(plugin, "objects")
+
+
+def test_a_helper_with_no_hook_like_name_is_left_alone(add_plugin):
+    def register_all(register):
+        register("little", Little)
+
+    @hookimpl
+    def register_backbones(register):
+        register_all(register)
+
+    add_plugin(
+        types.SimpleNamespace(register_backbones=register_backbones, register_all=register_all),
+        "helpers",
+    )
+    assert plugins.get("backbone", "little").plugin == "helpers"
+
+
+def test_a_marked_function_that_is_no_hook_is_refused(add_plugin):
+    @hookimpl
+    def register_everything(register):
+        pass
+
+    with pytest.raises(PluginError, match=r"defines register_everything, which is not a vsbench"):
+        add_plugin(types.SimpleNamespace(register_everything=register_everything), "marked")
+
+
+def test_a_misspelt_hook_in_an_entry_point_module_stops_the_cli_in_one_line(
+    fresh_plugins, tmp_path, monkeypatch
+):
+    source = """
+        from vsbench.api import Backbone, hookimpl
+
+
+        class Nothing(Backbone):
+            stem_channels = 1
+            feature_channels = 1
+
+
+        @hookimpl
+        def register_backbone(register):
+            register("nothing", Nothing)
+    """
+    entry_point_plugin(tmp_path, monkeypatch, "misspelt", source)
+    with pytest.raises(PluginError, match=r"plugin 'misspelt' defines register_backbone, "):
+        plugins.registries()
+    done = subprocess.run(
+        [sys.executable, "-m", "vsbench.cli", "plugins", "list"], capture_output=True, text=True
+    )
+    assert done.returncode == 1
+    assert done.stdout == ""
+    assert done.stderr.startswith(
+        "vsbench: error: plugin 'misspelt' defines register_backbone, which is not a vsbench "
+        "hook; did you mean register_backbones?"
+    )
+    assert done.stderr.count("\n") == 1
+
+
+# ------------------------------------------------------------------ plugins that give nothing
+
+
+def test_a_plugin_that_registers_nothing_gets_one_notice(add_plugin, capsys):
+    @hookimpl
+    def register_scenes(register):
+        pass  # forgot to call register
+
+    add_plugin(types.SimpleNamespace(register_scenes=register_scenes), "idle")
+    add_plugin(backbone_plugin("little"), "busy")
+    notices.forget()
+    capsys.readouterr()
+    plugins.registries()
+    assert capsys.readouterr().err == (
+        "vsbench: plugin 'idle' (types.SimpleNamespace) registered nothing: it has no "
+        "@hookimpl function that calls register (see docs/plugins.md)\n"
+    )
+    add_plugin(backbone_plugin("little_too"), "later")  # the registries are collected again
+    assert "little_too" in plugins.registries()["backbone"]
+    assert capsys.readouterr().err == ""  # shown once a process
+
+
+def test_an_entry_point_plugin_that_registers_nothing_is_named_with_its_module(
+    fresh_plugins, tmp_path, monkeypatch
+):
+    entry_point_plugin(tmp_path, monkeypatch, "empty", '"""A plugin with no hooks yet."""\n')
+    done = subprocess.run(
+        [sys.executable, "-m", "vsbench.cli", "plugins", "list", "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert done.stderr == (
+        "vsbench: plugin 'empty' (vsbench_empty_plugin) registered nothing: it has no "
+        "@hookimpl function that calls register (see docs/plugins.md)\n"
+    )
+    assert json.loads(done.stdout)["plugins"]["empty"] == "vsbench_empty_plugin"
+
+
+# ------------------------------------------------------------- a method's name is its own
+
+
+def test_a_method_that_inherits_another_methods_name_is_refused(add_plugin):
+    from vsbench_methods.single_network import LsdOnly
+
+    class MyLsd(LsdOnly):
+        """An LSD-only variant that forgot its name."""
+
+    @hookimpl
+    def register_methods(register):
+        register("my_lsd", MyLsd)
+
+    add_plugin(types.SimpleNamespace(register_methods=register_methods), "variants")
+    with pytest.raises(PluginError) as error:
+        plugins.registries()
+    message = str(error.value)
+    assert "\n" not in message
+    assert message == (
+        "plugin 'variants' registered method 'my_lsd' as "
+        f"{MyLsd.__qualname__}, whose name is 'lsd_only' (set in "
+        "vsbench_methods.single_network.LsdOnly); add name = 'my_lsd' to class "
+        f"{MyLsd.__qualname__}"
+    )

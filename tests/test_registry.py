@@ -1,6 +1,7 @@
 import pytest
 
 from vsbench.errors import PluginError, UnknownNameError, UsageError
+from vsbench.methods import Method
 from vsbench.models.backbone import Backbone
 from vsbench.models.fusion import Fusion
 from vsbench.registry import EncoderView, Registry, check_kind
@@ -105,3 +106,42 @@ def test_check_kind_accepts_known_and_suggests_singular():
     assert check_kind("scene", kinds) == "scene"
     with pytest.raises(UsageError, match=r"unknown kind 'scenes'; did you mean scene\?"):
         check_kind("scenes", kinds)
+
+
+class Named(Method):
+    """A method that states its name."""
+
+    name = "named"
+
+
+class Renamed(Named):
+    """A variant that forgot to set its own name."""
+
+
+class Nameless(Method):
+    """A method that sets no name at all."""
+
+
+def test_a_method_registers_under_its_own_name():
+    registry = Registry("method", Method)
+    registry.register("named", Named, plugin="p")
+    assert registry.get("named").obj is Named
+
+
+@pytest.mark.parametrize(
+    ("cls", "inherited", "owner"),
+    [(Renamed, "'named'", f"{__name__}.Named"), (Nameless, "''", "vsbench.methods.Method")],
+)
+def test_a_method_whose_name_is_not_its_registered_one_is_refused(cls, inherited, owner):
+    with pytest.raises(PluginError) as error:
+        Registry("method", Method).register("variant", cls, plugin="p")
+    assert str(error.value) == (
+        f"plugin 'p' registered method 'variant' as {cls.__qualname__}, whose name is "
+        f"{inherited} (set in {owner}); add name = 'variant' to class {cls.__qualname__}"
+    )
+
+
+def test_kinds_without_a_name_attribute_are_not_name_checked():
+    registry = Registry("backbone", Backbone)
+    registry.register("anything", Alpha, plugin="p")
+    assert not hasattr(Alpha, "name")

@@ -122,7 +122,7 @@ class PluginHost:
         """Add a plugin object by hand (tests use this for throwaway plugins)."""
         check_hook_functions(plugin, name)
         self.manager.register(plugin, name=name)
-        self._origins[name] = origin or getattr(plugin, "__name__", repr(plugin))
+        self._origins[name] = origin or _origin(plugin)
         self._registries = None
 
     def unregister_plugin(self, name: str) -> None:
@@ -189,31 +189,54 @@ class PluginHost:
 
 
 def check_hook_functions(plugin: object, name: str) -> None:
-    """Refuse a plugin whose ``register_*`` functions pluggy would silently ignore: a name
-    that is no hook (a typo) or a hook function without ``@hookimpl``."""
+    """Refuse a plugin whose ``register_*`` functions pluggy would silently ignore: a name that
+    is no hook (a typo, or a function marked ``@hookimpl``) or a hook function without
+    ``@hookimpl``. Functions and methods are looked up as pluggy does (``dir``, ``getattr``),
+    so a plugin object's methods are checked as well as a module's functions."""
     hooks = hookspecs.hook_names()
-    for attribute, value in sorted(vars(plugin).items()) if hasattr(plugin, "__dict__") else []:
-        if not attribute.startswith("register_") or not inspect.isfunction(value):
+    for attribute in sorted(dir(plugin)):
+        if not attribute.startswith("register_"):
+            continue
+        value = getattr(plugin, attribute, None)
+        if not (inspect.isfunction(value) or inspect.ismethod(value)):
             continue
         marked = hasattr(value, f"{GROUP}_impl")
-        if attribute not in hooks and (marked or _defined_in(value, plugin)):
-            close = difflib.get_close_matches(attribute, hooks, n=1)
-            hint = f"; did you mean {close[0]}?" if close else ""
-            raise PluginError(
-                f"plugin '{name}' defines {attribute}, which is not a vsbench hook{hint} "
-                f"(hooks: {', '.join(hooks)})"
-            )
-        if attribute in hooks and not marked:
+        if attribute not in hooks:
+            close = _closest_hook(attribute, hooks)
+            # An unmarked helper of the plugin's own with no hook-like name is left alone.
+            if marked or (close and _defined_in(value, plugin)):
+                hint = f"; did you mean {close}?" if close else ""
+                raise PluginError(
+                    f"plugin '{name}' defines {attribute}, which is not a vsbench hook{hint} "
+                    f"(hooks: {', '.join(hooks)})"
+                )
+        elif not marked:
             raise PluginError(
                 f"plugin '{name}': {attribute} lacks the @hookimpl decorator, so it would never "
-                "be called (from vsbench.api import hookimpl)"
+                "be called (add `from vsbench.api import hookimpl` and put @hookimpl above it)"
             )
+
+
+def _closest_hook(attribute: str, hooks: list[str]) -> str | None:
+    """The hook that ``attribute`` most likely misspells, if any; compared without the common
+    ``register_`` prefix, which would make every name look close."""
+    by_suffix = {hook.removeprefix("register_"): hook for hook in hooks}
+    close = difflib.get_close_matches(attribute.removeprefix("register_"), list(by_suffix), n=1)
+    return by_suffix[close[0]] if close else None
 
 
 def _defined_in(function: Any, plugin: object) -> bool:
     """Whether ``function`` belongs to ``plugin`` (not a name it imported from elsewhere)."""
-    module = getattr(plugin, "__name__", None)
+    module = getattr(plugin, "__name__", None) if inspect.ismodule(plugin) else None
     return module is None or getattr(function, "__module__", None) == module
+
+
+def _origin(plugin: object) -> str:
+    """Where a plugin added by hand comes from: its module's name, or its class."""
+    if inspect.ismodule(plugin):
+        return plugin.__name__
+    cls = plugin if inspect.isclass(plugin) else type(plugin)
+    return f"{cls.__module__}.{cls.__qualname__}"
 
 
 _host: PluginHost | None = None

@@ -66,7 +66,10 @@ class Registry(Generic[T]):
             )
         if hasattr(self.base, "name") and getattr(obj, "name", None) != name:
             # A method writes its name into every artifact, so it must be the registered one.
-            owner = next((c.__name__ for c in obj.__mro__ if "name" in vars(c)), "its base")
+            owner = next(
+                (f"{c.__module__}.{c.__qualname__}" for c in obj.__mro__ if "name" in vars(c)),
+                "its base",
+            )
             raise PluginError(
                 f"plugin '{plugin}' registered {self.kind} '{name}' as {obj.__qualname__}, whose "
                 f"name is {getattr(obj, 'name', None)!r} (set in {owner}); add "

@@ -62,7 +62,16 @@ class OracleMethod(Method):
     ) -> Path:
         return self.write_artifact(Path(out), {"models": {}})
 
-    def policy(self, artifact: Path | None = None, **options: Any) -> OraclePolicy:
+    def policy(
+        self,
+        artifact: Path | None = None,
+        *,
+        noise_t: float = 0.0,
+        noise_r: float = 0.0,
+        seed: int = 0,
+    ) -> OraclePolicy:
+        """``noise_t`` (m) and ``noise_r`` (rad): standard deviations of the Gaussian noise on
+        c*t_c and θu; ``seed``: where the noise is drawn from."""
         if artifact is not None:
             self.read_artifact(artifact)
-        return OraclePolicy(**options)
+        return OraclePolicy(noise_t=noise_t, noise_r=noise_r, seed=seed)

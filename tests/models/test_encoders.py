@@ -1,11 +1,17 @@
-"""Every registered encoder builds, runs on small pairs and passes gradient to its stem."""
+"""Every registered encoder builds, runs on small pairs and passes gradient to its stem; a
+backbone whose parts do not give the widths it declares fails on first build, in one line."""
 
 from __future__ import annotations
+
+import re
+import types
 
 import pytest
 import torch
 
 from vsbench import plugins
+from vsbench.errors import PluginError
+from vsbench.models import factory
 from vsbench.models.factory import PAPER_PARAMS_M, create_encoder, create_model, parameter_count
 
 ENCODERS = plugins.registries().encoders.names()
@@ -81,3 +87,132 @@ def test_unknown_encoder_suggests_close_names() -> None:
 
     with pytest.raises(UnknownNameError, match="did you mean ours_resnet18"):
         create_encoder("ours_resnet19")
+
+
+# ---------------------------------------------------------------- the feature-shape check
+
+
+def tiny_backbone(stem_out: int = 4, trunk_out: int = 16, flat: bool = True) -> type:
+    """A two-layer backbone declaring stem_channels = 4 and feature_channels = 16, whose stem
+    gives ``stem_out`` maps and whose trunk gives ``trunk_out`` features (flat or not)."""
+    from vsbench.api import Backbone
+
+    class Tiny(Backbone):
+        """A two-layer backbone for tests."""
+
+        stem_channels = 4
+        feature_channels = 16
+
+        def build(self, pretrained=False, *, image_channels=3, trunk_in_channels=None):
+            self.resolve_weights(pretrained)
+            stem = torch.nn.Sequential(
+                torch.nn.Conv2d(image_channels, stem_out, 3, stride=2, padding=1), torch.nn.ReLU()
+            )
+            trunk = [
+                torch.nn.Conv2d(trunk_in_channels or stem_out, trunk_out, 3, padding=1),
+                torch.nn.AdaptiveAvgPool2d(1),
+            ]
+            if flat:
+                trunk.append(torch.nn.Flatten())
+            return stem, torch.nn.Sequential(*trunk)
+
+    return Tiny
+
+
+@pytest.fixture
+def add_backbone(add_plugin):
+    """Register ``cls`` as backbone ``name`` of a throwaway plugin called ``plugin``."""
+    from vsbench import hookimpl
+
+    def add(name: str, cls: type, plugin: str = "tinyplug") -> None:
+        @hookimpl
+        def register_backbones(register):
+            register(name, cls)
+
+        add_plugin(types.SimpleNamespace(register_backbones=register_backbones), plugin)
+
+    return add
+
+
+FUSIONS = ("single", "siamese", "ours")
+
+
+@pytest.mark.parametrize("fusion", FUSIONS)
+def test_a_right_backbone_passes_the_check_on_cpu_and_on_meta(add_backbone, fusion) -> None:
+    add_backbone("tiny", tiny_backbone())
+    model = create_model(f"{fusion}_tiny")
+    assert model(torch.rand(2, 3, 32, 32), torch.rand(2, 3, 32, 32))["pose"].shape == (2, 6)
+    assert parameter_count(f"{fusion}_tiny") > 0
+
+
+def test_the_check_runs_on_meta_tensors_for_every_builtin_encoder(monkeypatch) -> None:
+    checked: set = set()
+    monkeypatch.setattr(factory, "_checked", checked)
+    for name in ENCODERS:
+        parameter_count(name)
+    assert len(checked) == len(ENCODERS)  # each one forwarded (on meta) and passed
+
+
+@pytest.mark.parametrize("fusion", FUSIONS)
+@pytest.mark.parametrize("build", [create_encoder, parameter_count], ids=["cpu", "meta"])
+def test_a_trunk_of_the_wrong_width_is_one_line_naming_backbone_plugin_and_shapes(
+    add_backbone, fusion, build
+) -> None:
+    add_backbone("wide_trunk", tiny_backbone(trunk_out=12))
+    with pytest.raises(PluginError) as error:
+        build(f"{fusion}_wide_trunk")
+    message = str(error.value)
+    assert "\n" not in message
+    assert re.fullmatch(
+        r"backbone 'wide_trunk' \(plugin 'tinyplug'\) declares feature_channels = 16, but its "
+        rf"trunk returns shape \([24], 12\) in encoder {fusion}_wide_trunk: the trunk must "
+        r"return a flat \(B, feature_channels\) tensor",
+        message,
+    )
+
+
+@pytest.mark.parametrize("build", [create_encoder, parameter_count], ids=["cpu", "meta"])
+def test_a_trunk_that_is_not_flat_is_one_line(add_backbone, build) -> None:
+    add_backbone("square_trunk", tiny_backbone(flat=False))
+    with pytest.raises(PluginError, match=r"trunk returns shape \(2, 16, 1, 1\) in encoder ours_"):
+        build("ours_square_trunk")
+
+
+@pytest.mark.parametrize("fusion", FUSIONS)
+@pytest.mark.parametrize("build", [create_encoder, parameter_count], ids=["cpu", "meta"])
+def test_a_stem_of_the_wrong_width_is_one_line_naming_the_backbone(
+    add_backbone, fusion, build
+) -> None:
+    add_backbone("wide_stem", tiny_backbone(stem_out=6))
+    with pytest.raises(PluginError) as error:
+        build(f"{fusion}_wide_stem")
+    message = str(error.value)
+    assert "\n" not in message
+    assert message.startswith(
+        "backbone 'wide_stem' (plugin 'tinyplug') declares stem_channels = 4, but its stem "
+        "gives maps of shape ("
+    )
+    assert ", 6, 32, 32) in encoder" in message
+
+
+def test_a_name_registered_again_with_another_class_is_checked_again(add_backbone) -> None:
+    from vsbench import plugins
+
+    add_backbone("tiny_again", tiny_backbone())
+    create_encoder("ours_tiny_again")
+    plugins.host().unregister_plugin("tinyplug")
+    add_backbone("tiny_again", tiny_backbone(trunk_out=12))
+    with pytest.raises(PluginError, match="declares feature_channels = 16"):
+        create_encoder("ours_tiny_again")
+
+
+def test_models_list_params_reports_a_wrong_backbone_in_one_line(add_backbone, capsys) -> None:
+    from vsbench.cli import main
+
+    add_backbone("wide_trunk", tiny_backbone(trunk_out=12))
+    assert main(["models", "list", "*_wide_trunk", "--params"]) == 1
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err.startswith("vsbench: error: backbone 'wide_trunk' (plugin 'tinyplug') ")
+    assert captured.err.count("\n") == 1
+    assert "declares feature_channels = 16, but its trunk returns shape (2, 12)" in captured.err

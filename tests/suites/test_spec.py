@@ -1,7 +1,9 @@
+import types
 from pathlib import Path
 
 import pytest
 
+from vsbench import hookimpl
 from vsbench.errors import UsageError
 from vsbench.suites.spec import load_spec, merge
 
@@ -87,10 +89,14 @@ def test_merge_replaces_lists_and_merges_mappings():
         (("columns: [rl]", "columns: [rl, psnr]"), "metric 'psnr' is not defined"),
         (("{label: RL}", "{label: RL, direction: sideways}"), "field metrics.rl.direction"),
         (("name: tiny\n", ""), "field name: Field required"),
-        (("{id: constant, task: constant}", "{id: constant, tsk: constant}"), "cells.0.tsk"),
+        (
+            ("{id: constant, task: constant}", "{id: constant, tsk: constant}"),
+            "unknown field 'tsk' in cells.0; did you mean task?",
+        ),
         (("{preset: lsd}", "{preset: lsd}\n  extra: {role: nope}"), "datasets.extra.role"),
         (("task: constant}", "task: constant, train: nowhere}"), "dataset 'nowhere' as train"),
         (("{id: constant,", "{id: Constant,"), "cells.0.id"),
+        (("{id: constant,", "{id: single_vgg16,"), "cell id 'single_vgg16' appears more than once"),
     ],
 )
 def test_wrong_field_is_one_line_naming_file_field_and_value(tmp_path, change, expected):
@@ -115,6 +121,19 @@ def test_malformed_yaml_names_line(tmp_path):
         load_spec(path)
 
 
+def test_a_spec_that_is_not_a_mapping_is_one_line(tmp_path):
+    path = write(tmp_path, "list.yaml", "- name: x\n")
+    with pytest.raises(UsageError, match=r"list.yaml: a suite spec is a mapping, got list$"):
+        load_spec(path)
+
+
+def test_malformed_yaml_in_an_included_file_names_that_file(tmp_path):
+    write(tmp_path, "base.yaml", "name: x\ncells: [\n")
+    path = write(tmp_path, "child.yaml", "include: base.yaml\nname: child\n")
+    with pytest.raises(UsageError, match=r"base.yaml: line \d+, column \d+: malformed YAML"):
+        load_spec(path)
+
+
 def test_include_cycle_is_reported(tmp_path):
     write(tmp_path, "a.yaml", "include: b.yaml\n")
     write(tmp_path, "b.yaml", "include: a.yaml\n")
@@ -125,3 +144,147 @@ def test_include_cycle_is_reported(tmp_path):
 def test_missing_file(tmp_path):
     with pytest.raises(UsageError, match=r"suite file not found"):
         load_spec(tmp_path / "absent.yaml")
+
+
+@pytest.mark.parametrize(
+    ("change", "expected"),
+    [
+        (
+            ("cells:", "cellz:"),
+            "unknown field 'cellz'; did you mean cells? (allowed: include, name, description,",
+        ),
+        (
+            ("{id: constant, task: constant}", "{id: constant, task: constant, encodr: x}"),
+            "unknown field 'encodr' in cells.0; did you mean encoder? (allowed: id, task,",
+        ),
+        (
+            ("matrix:\n  encoder:", "matrix:\n  encodr:"),
+            "unknown field 'encodr' in matrix; did you mean encoder? (allowed: encoder, loss,",
+        ),
+        (
+            ("{label: RL}", "{label: RL, fromat: .2f}"),
+            "unknown field 'fromat' in metrics.rl; did you mean format? (allowed: label,",
+        ),
+        (
+            ("{preset: lsd}", "{preset: lsd, sede: 3}"),
+            "unknown field 'sede' in datasets.train; did you mean seed? (allowed: scene,",
+        ),
+    ],
+)
+def test_unknown_field_comes_first_with_did_you_mean(tmp_path, change, expected):
+    # The misspelt top-level field also drops primary_metric: the spelling is what to report.
+    text = MINIMAL.replace(*change)
+    if "cellz" in text:
+        text = text.replace("primary_metric: rl\n", "")
+    path = write(tmp_path, "tiny.yaml", text)
+    with pytest.raises(UsageError) as error:
+        load_spec(path)
+    message = str(error.value)
+    assert "\n" not in message
+    assert message.startswith(f"{path}: {expected}")
+
+
+def test_unknown_field_without_a_close_name_lists_the_allowed_ones(tmp_path):
+    path = write(tmp_path, "tiny.yaml", MINIMAL.replace("{label: RL}", "{label: RL, zzz: 1}"))
+    with pytest.raises(UsageError) as error:
+        load_spec(path)
+    assert str(error.value) == (
+        f"{path}: unknown field 'zzz' in metrics.rl "
+        "(allowed: label, direction, format, scale, unit)"
+    )
+
+
+def test_include_by_registered_suite_name(tmp_path):
+    cnn_design = load_spec(SUITES / "cnn_design.yaml")
+    for include in ("cnn_design", "cnn_design.yaml"):
+        path = write(tmp_path, "mine.yaml", f"include: {include}\nname: mine\n")
+        spec = load_spec(path)
+        assert spec.name == "mine"
+        assert spec.metrics == cnn_design.metrics
+        assert spec.all_cells() == cnn_design.all_cells()
+
+
+def test_include_resolves_a_suite_registered_by_a_plugin(add_plugin, tmp_path):
+    folder = tmp_path / "registered"
+    folder.mkdir()
+    write(folder, "their_base.yaml", MINIMAL.replace("name: tiny", "name: their_base"))
+
+    @hookimpl
+    def register_suite_paths(register):
+        register(folder)
+
+    add_plugin(types.SimpleNamespace(register_suite_paths=register_suite_paths), "suites")
+    spec = load_spec(write(tmp_path, "mine.yaml", "include: their_base\nname: mine\n"))
+    assert [c.id for c in spec.all_cells()] == ["constant", "ours_resnet18", "single_vgg16"]
+
+
+def test_include_relative_to_the_including_file_comes_before_a_suite_name(tmp_path):
+    write(tmp_path, "cnn_design.yaml", MINIMAL.replace("name: tiny", "name: local"))
+    (tmp_path / "nested").mkdir()
+    path = write(tmp_path / "nested", "child.yaml", "include: ../cnn_design.yaml\nname: child\n")
+    assert [c.id for c in load_spec(path).all_cells()][-1] == "single_vgg16"
+    path = write(tmp_path, "child.yaml", "include: cnn_design.yaml\nname: child\n")
+    assert [c.id for c in load_spec(path).all_cells()][-1] == "single_vgg16"
+
+
+def test_include_of_nothing_names_the_file_the_include_and_what_was_tried(tmp_path):
+    path = write(tmp_path, "mine.yaml", "include: cnn_desing\nname: mine\n")
+    with pytest.raises(UsageError) as error:
+        load_spec(path)
+    assert str(error.value) == (
+        f"{path}: include 'cnn_desing': no file {tmp_path / 'cnn_desing'} and no registered "
+        "suite 'cnn_desing'; did you mean cnn_design? (list them with: vsbench suite list)"
+    )
+
+
+def test_include_of_a_missing_path_is_not_taken_for_a_suite_name(tmp_path):
+    path = write(tmp_path, "mine.yaml", "include: elsewhere/cnn_design.yaml\nname: mine\n")
+    with pytest.raises(UsageError) as error:
+        load_spec(path)
+    message = str(error.value)
+    assert message == (
+        f"{path}: include 'elsewhere/cnn_design.yaml': "
+        f"no file {tmp_path / 'elsewhere' / 'cnn_design.yaml'}"
+    )
+
+
+@pytest.mark.parametrize("include", ["{base: 1}", "[base.yaml, 3]", "''"])
+def test_include_that_is_not_a_name_is_one_line(tmp_path, include):
+    write(tmp_path, "base.yaml", MINIMAL)
+    path = write(tmp_path, "mine.yaml", f"include: {include}\nname: mine\n")
+    with pytest.raises(UsageError) as error:
+        load_spec(path)
+    message = str(error.value)
+    assert "\n" not in message
+    assert message.startswith(f"{path}: include ")
+    assert "expected a file name or a suite name" in message
+
+
+def test_paper_figures_are_not_inherited(tmp_path):
+    base = MINIMAL + "paper:\n  ours_resnet18: {rl: 0.5}\npaper_source: the base's table\n"
+    write(tmp_path, "base.yaml", base)
+    assert load_spec(tmp_path / "base.yaml").paper == {"ours_resnet18": {"rl": 0.5}}
+    child = load_spec(write(tmp_path, "child.yaml", "include: base.yaml\nname: child\n"))
+    assert (child.paper, child.paper_source) == ({}, "")
+    restated = load_spec(
+        write(
+            tmp_path,
+            "restated.yaml",
+            "include: child.yaml\nname: restated\npaper:\n  single_vgg16: {rl: 0.25}\n",
+        )
+    )
+    assert restated.paper == {"single_vgg16": {"rl": 0.25}}
+    assert restated.paper_source == ""
+
+
+def test_a_suite_outside_the_repo_includes_cnn_design_without_its_figures(tmp_path):
+    path = write(
+        tmp_path,
+        "my_suite.yaml",
+        "include: cnn_design\nname: my_suite\ncells:\n  - {id: constant, task: constant}\n"
+        "  - {id: ours_resnet18, encoder: ours_resnet18}\n",
+    )
+    spec = load_spec(path)
+    assert [c.id for c in spec.all_cells()] == ["constant", "ours_resnet18"]
+    assert spec.paper == {} and spec.paper_source == ""
+    assert spec.primary_metric == "rl"

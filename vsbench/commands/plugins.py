@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import inspect
 import json
 from typing import Any
@@ -47,18 +48,76 @@ def cmd_plugins_list(args: argparse.Namespace) -> int:
     return 0
 
 
-def _parameters(cls: type) -> list[dict[str, str]]:
-    signature = inspect.signature(cls.__init__)
+def _annotation(param: inspect.Parameter) -> str:
+    """A parameter's type as written; under ``from __future__ import annotations`` it is
+    already a string, which ``formatannotation`` would quote. Unannotated: the default's type."""
+    if param.annotation is param.empty:
+        default = param.default
+        return "" if default is param.empty or default is None else type(default).__name__
+    if isinstance(param.annotation, str):
+        return param.annotation
+    return inspect.formatannotation(param.annotation)
+
+
+def _keywords(
+    function: Any, skip: tuple[str, ...], keyword_only: bool = False
+) -> list[dict[str, str]]:
+    """The named parameters of ``function`` (past ``self``) not in ``skip``, each with its type
+    and default; ``keyword_only``: those after ``*`` alone."""
+    wanted = (inspect.Parameter.KEYWORD_ONLY,)
+    if not keyword_only:
+        wanted += (inspect.Parameter.POSITIONAL_OR_KEYWORD,)
     params = []
-    for name, param in list(signature.parameters.items())[1:]:
-        if param.kind in (param.VAR_POSITIONAL, param.VAR_KEYWORD):
+    for name, param in list(inspect.signature(function).parameters.items())[1:]:
+        if param.kind not in wanted or name in skip:
             continue
         default = "" if param.default is param.empty else repr(param.default)
-        annotation = (
-            "" if param.annotation is param.empty else inspect.formatannotation(param.annotation)
-        )
-        params.append({"name": name, "type": annotation, "default": default})
+        params.append({"name": name, "type": _annotation(param), "default": default})
     return params
+
+
+def _catch_all(function: Any) -> str | None:
+    """The name of ``function``'s ``**kwargs`` parameter, if it has one."""
+    for name, param in inspect.signature(function).parameters.items():
+        if param.kind is param.VAR_KEYWORD:
+            return name
+    return None
+
+
+def _parameters(cls: type) -> list[dict[str, str]]:
+    return _keywords(cls.__init__, skip=())
+
+
+def _own_doc(function: Any) -> str:
+    """``function``'s own docstring (not one inherited from the base class), cleaned."""
+    return inspect.cleandoc(function.__doc__) if function.__doc__ else ""
+
+
+# What the suite runner passes to ``Method.fit`` itself: a cell's params.fit cannot set them.
+FIT_SUPPLIED = ("data", "out", "profile", "encoder", "seed")
+
+
+def _method_settings(cls: type) -> dict[str, Any]:
+    """What a suite cell can set for a method: ``datasets`` (the training sets its ``fit``
+    needs), the ``fit`` keyword settings (``params.fit``) and the keyword-only ``policy``
+    options (``params.options``), read from the signatures; nothing is imported or run."""
+    from vsbench.profiles import TrainingSchedule
+
+    datasets = list(cls.datasets)
+    fit_more = _catch_all(cls.fit)
+    return {
+        "datasets": datasets,
+        "fit_settings": _keywords(cls.fit, skip=FIT_SUPPLIED),
+        # Method.fit passes further params.fit keys on to training (fields of the schedule).
+        "fit_settings_more": fit_more,
+        "training_settings": (
+            [f.name for f in dataclasses.fields(TrainingSchedule)] if fit_more and datasets else []
+        ),
+        "fit_doc": _own_doc(cls.fit),
+        "policy_options": _keywords(cls.policy, skip=("artifact",), keyword_only=True),
+        "policy_options_more": _catch_all(cls.policy),
+        "policy_doc": _own_doc(cls.policy),
+    }
 
 
 def _describe(entry: Any) -> dict[str, Any]:
@@ -70,7 +129,7 @@ def _describe(entry: Any) -> dict[str, Any]:
             "description": entry.description,
             "parts": [_describe(entry.fusion), _describe(entry.backbone)],
         }
-    return {
+    info = {
         "kind": entry.kind,
         "name": entry.name,
         "plugin": entry.plugin,
@@ -78,6 +137,49 @@ def _describe(entry: Any) -> dict[str, Any]:
         "doc": inspect.getdoc(entry.obj) or "",
         "parameters": _parameters(entry.obj),
     }
+    if entry.kind == "method":
+        info.update(_method_settings(entry.obj))
+    return info
+
+
+def _print_parameters(params: list[dict[str, str]], indent: str) -> None:
+    for p in params:
+        kind = f": {p['type']}" if p["type"] else ""
+        default = f" = {p['default']}" if p["default"] else ""
+        print(f"{indent}{p['name']}{kind}{default}")
+
+
+def _print_doc(doc: str, indent: str) -> None:
+    for line in doc.splitlines():
+        print(f"{indent}{line}" if line else "")
+
+
+def _print_method_settings(info: dict[str, Any], indent: str) -> None:
+    inner = indent + "  "
+    if info["datasets"]:
+        print(
+            f"{indent}datasets: {', '.join(info['datasets'])} (the training sets fit needs: "
+            "lsd is a servo cell's train set, params.data gives the others)"
+        )
+    else:
+        print(f"{indent}datasets: none (it trains nothing)")
+    print(f"{indent}fit settings (a servo cell's params.fit):")
+    _print_doc(info["fit_doc"], inner)
+    _print_parameters(info["fit_settings"], inner)
+    if info["training_settings"]:
+        print(f"{inner}any training-schedule field: {', '.join(info['training_settings'])}")
+    elif info["fit_settings_more"] and info["fit_settings"]:
+        print(f"{inner}any other keyword (**{info['fit_settings_more']})")
+    elif not info["fit_settings"]:
+        print(f"{inner}none")
+    print(f"{indent}policy options (a servo cell's params.options):")
+    _print_doc(info["policy_doc"], inner)
+    _print_parameters(info["policy_options"], inner)
+    if info["policy_options_more"]:
+        more = "any other keyword" if info["policy_options"] else "any keyword"
+        print(f"{inner}{more} (**{info['policy_options_more']}, passed on by the method)")
+    elif not info["policy_options"]:
+        print(f"{inner}none")
 
 
 def _print_description(info: dict[str, Any], indent: str = "") -> None:
@@ -89,14 +191,12 @@ def _print_description(info: dict[str, Any], indent: str = "") -> None:
             _print_description(part, indent + "  ")
         return
     print(f"{indent}class: {info['class']}")
-    for line in info["doc"].splitlines():
-        print(f"{indent}  {line}" if line else "")
+    _print_doc(info["doc"], indent + "  ")
     if info["parameters"]:
         print(f"{indent}parameters:")
-        for p in info["parameters"]:
-            kind = f": {p['type']}" if p["type"] else ""
-            default = f" = {p['default']}" if p["default"] else ""
-            print(f"{indent}  {p['name']}{kind}{default}")
+        _print_parameters(info["parameters"], indent + "  ")
+    if info["kind"] == "method":
+        _print_method_settings(info, indent)
 
 
 def cmd_plugins_show(args: argparse.Namespace) -> int:

@@ -73,47 +73,89 @@ def create_encoder(
 
 # The size of the image pair a new encoder is checked with (VGG16's five poolings need 32).
 PROBE_SIZE = 64
-_checked: set[str] = set()
+# (fusion class, backbone class) pairs checked in this process: a name can be registered again
+# with another class (after plugins.reset()), so the classes are the key, not the name.
+_checked: set[tuple[type, type]] = set()
+
+
+def _shape(value: Any) -> tuple[int, ...] | None:
+    shape = getattr(value, "shape", None)
+    return None if shape is None else tuple(shape)
 
 
 def check_feature_shape(encoder: Any, entry: Any) -> None:
-    """Forward a zero image pair through a new encoder, once per encoder name and process, and
-    fail in one line, naming the backbone, where its features are not ``(B, out_features)``.
+    """Forward a zero image pair through a new encoder, once per fusion and backbone class in a
+    process, and fail in one line, naming the backbone and its plugin, where the stem does not
+    give ``stem_channels`` maps or the trunk does not give flat ``(B, feature_channels)``
+    features (or the encoder not ``(B, out_features)``).
 
-    A backbone whose trunk returns another width than its ``feature_channels`` would otherwise
-    fail later, in every cell, as a shape mismatch in the head that names neither."""
+    Such a backbone would otherwise fail later, in every cell, as a shape mismatch in the head
+    that names neither. The pair is made on the encoder's device, so that this also runs on
+    torch's "meta" device, where ``parameter_count`` builds models."""
     import torch
 
-    if entry.name in _checked:
+    key = (entry.fusion.obj, entry.backbone.obj)
+    if key in _checked:
         return
     backbone = entry.backbone
-    declared = f"stem_channels = {backbone.obj.stem_channels}, feature_channels = " + str(
-        backbone.obj.feature_channels
-    )
+    stem_channels = getattr(backbone.obj, "stem_channels", None)
+    feature_channels = getattr(backbone.obj, "feature_channels", None)
+    who = f"backbone '{backbone.name}' (plugin '{backbone.plugin}')"
+    declared = f"stem_channels = {stem_channels}, feature_channels = {feature_channels}"
     device = next((p.device for p in encoder.parameters()), torch.device("cpu"))
     pair = torch.zeros(2, 3, PROBE_SIZE, PROBE_SIZE, device=device)
+    # What the stem and the trunk return, to name the part at fault rather than the encoder.
+    seen: dict[str, list[Any]] = {"stem": [], "trunk": []}
+    hooks = []
+    for part in seen:
+        module = getattr(encoder, part, None)
+        if isinstance(module, torch.nn.Module):
+            hooks.append(
+                module.register_forward_hook(
+                    lambda _module, _input, output, _part=part: seen[_part].append(_shape(output))
+                )
+            )
     was_training = encoder.training
     encoder.eval()
+    failure: Exception | None = None
+    features = None
     try:
         with torch.no_grad():
             features = encoder(pair, pair)
-    except Exception as exc:
-        detail = (str(exc).splitlines() or [""])[0]
-        raise PluginError(
-            f"encoder {entry.name}: a {PROBE_SIZE}×{PROBE_SIZE} image pair does not pass through "
-            f"backbone '{backbone.name}' (plugin '{backbone.plugin}', {declared}): "
-            f"{type(exc).__name__}: {detail}"
-        ) from None
+    except Exception as exc:  # reported below, after the stem's output is looked at
+        failure = exc
     finally:
         encoder.train(was_training)
-    expected = (2, encoder.out_features)
-    if tuple(features.shape) != expected:
+        for hook in hooks:
+            hook.remove()
+    for shape in seen["stem"]:
+        if shape is not None and (len(shape) != 4 or shape[1] != stem_channels):
+            raise PluginError(
+                f"{who} declares stem_channels = {stem_channels}, but its stem gives maps of "
+                f"shape {shape} in encoder {entry.name}: the stem must return "
+                "(B, stem_channels, h, w)"
+            )
+    if failure is not None:
+        detail = (str(failure).splitlines() or [""])[0]
         raise PluginError(
-            f"backbone '{backbone.name}' (plugin '{backbone.plugin}') declares {declared}, but "
-            f"encoder {entry.name} gives features of shape {tuple(features.shape)} for 2 pairs, "
-            f"not {expected}: the trunk must return a flat (B, feature_channels) tensor"
+            f"encoder {entry.name}: a {PROBE_SIZE}×{PROBE_SIZE} image pair does not pass through "
+            f"{who} ({declared}): {type(failure).__name__}: {detail}"
+        ) from None
+    for shape in seen["trunk"]:
+        if shape is not None and (len(shape) != 2 or shape[1] != feature_channels):
+            raise PluginError(
+                f"{who} declares feature_channels = {feature_channels}, but its trunk returns "
+                f"shape {shape} in encoder {entry.name}: the trunk must return a flat "
+                "(B, feature_channels) tensor"
+            )
+    expected = (2, encoder.out_features)
+    if _shape(features) != expected:
+        raise PluginError(
+            f"encoder {entry.name} ({who}, {declared}) gives features of shape "
+            f"{_shape(features)} for 2 pairs, not {expected}: the fusion's out_features "
+            "does not match what its forward returns"
         )
-    _checked.add(entry.name)
+    _checked.add(key)
 
 
 def _head_specs(heads: HeadsSpec) -> dict[str, dict[str, Any]]:

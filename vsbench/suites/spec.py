@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import difflib
 import itertools
+import types
+import typing
 from pathlib import Path
 from typing import Any, Literal
 
@@ -138,12 +141,53 @@ def merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
     return merged
 
 
-def read_yaml(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
-    """A spec file as a mapping, with its ``include:`` (a path or a list) resolved."""
-    path = path.resolve()
-    if path in seen:
+# Top-level keys that ``read_yaml`` consumes before validation.
+INCLUDE_KEY = "include"
+# A paper figure belongs to the suite file that states it: an including suite may change the
+# encoder or the recipe of a row, so it restates the figures that still apply.
+NOT_INHERITED = ("paper", "paper_source")
+
+
+def resolve_include(including: Path, include: object) -> Path:
+    """The file an ``include:`` entry of ``including`` names: a path relative to the including
+    file (or absolute), else the name of a registered suite (``cnn_design`` or
+    ``cnn_design.yaml``)."""
+    if not isinstance(include, str) or not include.strip():
         raise UsageError(
-            f"{path.name}: include cycle: {' -> '.join(p.name for p in (*seen, path))}"
+            f"{including}: include {include!r}: expected a file name or a suite name "
+            "(or a list of them)"
+        )
+    candidate = including.parent / include
+    if candidate.is_file():
+        return candidate
+    tried = f"no file {candidate}"
+    if Path(include).name != include:
+        # A path that does not exist is a typo, not a suite name: do not guess another file.
+        raise UsageError(f"{including}: include {include!r}: {tried}")
+    name = include.removesuffix(".yaml").removesuffix(".yml")
+    # Imported here: the runner imports this module.
+    from vsbench.suites.runner import suite_files
+
+    known = suite_files()
+    if name in known:
+        return known[name][0]
+    close = difflib.get_close_matches(name, sorted(known), n=1)
+    hint = f"; did you mean {close[0]}?" if close else ""
+    raise UsageError(
+        f"{including}: include {include!r}: {tried} and no registered suite {name!r}{hint} "
+        "(list them with: vsbench suite list)"
+    )
+
+
+def read_yaml(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """A spec file as a mapping, with its ``include:`` (one name or a list) resolved.
+
+    Included files are merged in order, then this file on top; the ``paper`` figures and
+    ``paper_source`` of an included file are not inherited (see ``NOT_INHERITED``)."""
+    resolved = path.resolve()  # to recognise a cycle; messages show the path as given
+    if resolved in seen:
+        raise UsageError(
+            f"{path.name}: include cycle: {' -> '.join(p.name for p in (*seen, resolved))}"
         )
     try:
         data = yaml.safe_load(path.read_text())
@@ -156,22 +200,65 @@ def read_yaml(path: Path, seen: tuple[Path, ...] = ()) -> dict[str, Any]:
         raise UsageError(f"{path}:{where}: malformed YAML: {problem}") from None
     if not isinstance(data, dict):
         raise UsageError(f"{path}: a suite spec is a mapping, got {type(data).__name__}")
-    includes = data.pop("include", [])
-    includes = [includes] if isinstance(includes, str) else includes
+    includes = data.pop(INCLUDE_KEY, [])
+    includes = [includes] if not isinstance(includes, list) else includes
     merged: dict[str, Any] = {}
     for include in includes:
-        merged = merge(merged, read_yaml(path.parent / include, (*seen, path)))
+        inherited = read_yaml(resolve_include(path, include), (*seen, resolved))
+        for key in NOT_INHERITED:
+            inherited.pop(key, None)
+        merged = merge(merged, inherited)
     return merge(merged, data)
 
 
+def _model_at(loc: tuple[int | str, ...]) -> type[BaseModel] | None:
+    """The spec class that holds the field at ``loc`` (a pydantic error location), if any."""
+    current: Any = SuiteSpec
+    for part in loc[:-1]:
+        if isinstance(current, type) and issubclass(current, BaseModel):
+            field = current.model_fields.get(part) if isinstance(part, str) else None
+            if field is None:
+                return None
+            current = field.annotation
+        else:  # a list or a mapping of specs: step into its items
+            args = typing.get_args(current)
+            current = args[-1] if args else None
+        # ``X | None`` stands for X.
+        options = [a for a in typing.get_args(current) if a is not type(None)]
+        if typing.get_origin(current) in (typing.Union, types.UnionType) and len(options) == 1:
+            current = options[0]
+    if isinstance(current, type) and issubclass(current, BaseModel):
+        return current
+    return None
+
+
+def _unknown_field(path: Path, loc: tuple[int | str, ...]) -> str:
+    """One line for a field no spec class allows, with the closest allowed name."""
+    field = str(loc[-1])
+    where = f" in {'.'.join(str(part) for part in loc[:-1])}" if len(loc) > 1 else ""
+    model = _model_at(loc)
+    allowed = list(model.model_fields) if model is not None else []
+    if model is SuiteSpec:
+        allowed.insert(0, INCLUDE_KEY)
+    close = difflib.get_close_matches(field, allowed, n=1)
+    hint = f"; did you mean {close[0]}?" if close else ""
+    listing = f" (allowed: {', '.join(allowed)})" if allowed else ""
+    return f"{path}: unknown field {field!r}{where}{hint}{listing}"
+
+
 def describe_validation_error(path: Path, error: ValidationError) -> str:
-    """The first problem of a validation error as one line: file, field path, value, rule."""
-    problems = error.errors()
+    """The first problem of a validation error as one line: file, field path, value, rule.
+
+    An unknown field comes first: a misspelt name is also a missing one, and the spelling is
+    the problem to fix."""
+    problems = sorted(error.errors(), key=lambda p: p["type"] != "extra_forbidden")
     first = problems[0]
+    more = f" [+{len(problems) - 1} more]" if len(problems) > 1 else ""
+    if first["type"] == "extra_forbidden":
+        return _unknown_field(path, first["loc"]) + more
     field = ".".join(str(part) for part in first["loc"]) or "(top level)"
     value = first.get("input")
     shown = "" if isinstance(value, dict) else f" (got {value!r})"
-    more = f" [+{len(problems) - 1} more]" if len(problems) > 1 else ""
     message = first["msg"].removeprefix("Value error, ")
     return f"{path}: field {field}: {message}{shown}{more}"
 
