@@ -148,6 +148,33 @@ class Method:
         return contents
 
 
+def policy_options(method: type[Method]) -> list[str] | None:
+    """The keyword options ``method.policy`` takes (None: it takes any, through ``**``)."""
+    import inspect
+
+    parameters = list(inspect.signature(method.policy).parameters.values())[2:]  # self, artifact
+    if any(p.kind is p.VAR_KEYWORD for p in parameters):
+        return None
+    return [p.name for p in parameters if p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)]
+
+
+def check_policy_options(method: type[Method], options: dict[str, Any]) -> None:
+    """A one-line UsageError for the first option ``method.policy`` does not take."""
+    allowed = policy_options(method)
+    if allowed is None:
+        return
+    unknown = [name for name in options if name not in allowed]
+    if unknown:
+        import difflib
+
+        close = difflib.get_close_matches(unknown[0], allowed, n=1)
+        hint = f"; did you mean {close[0]}?" if close else ""
+        raise UsageError(
+            f"method {method.name} has no option '{unknown[0]}'{hint} "
+            f"(allowed: {', '.join(allowed) or 'none'})"
+        )
+
+
 def weights_bytes(artifact: Path) -> int:
     """Bytes of every saved weight file (``*.safetensors``) in an artifact folder."""
     return sum(p.stat().st_size for p in Path(artifact).rglob("*.safetensors"))

@@ -72,6 +72,11 @@ def test_bad_servo_cells_are_named() -> None:
     assert (
         "does not train on 'ssd'" in problems(method="oracle", data={"ssd": {"preset": "ssd"}})[0]
     )
+    assert problems(method="vanilla_switch", options={"treshold": 0.1}) == [
+        "method vanilla_switch has no option 'treshold'; did you mean threshold? (allowed: "
+        "threshold, latch, calibrate_bias, symmetric, precision)"
+    ]
+    assert problems(method="oracle", options={"noise_t": 0.01}) == []
     assert check_servo(CellSpec(id="x", task="servo", params={"method": "oracle"})) == []
     per_profile = CellSpec(
         id="x", task="servo", params={"method": "oracle"}, profile_params={"quick": {"fits": {}}}

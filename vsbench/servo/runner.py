@@ -196,17 +196,13 @@ def run_episodes(
 def load_policy(method: str, checkpoint: str | Path | None, **options: Any) -> Policy:
     """The policy of registered method ``method`` from its artifact folder."""
     from vsbench import plugins
+    from vsbench.methods import check_policy_options
 
-    instance = plugins.get("method", method).obj()
+    method_cls = plugins.get("method", method).obj
+    check_policy_options(method_cls, options)
     if checkpoint is not None and not Path(checkpoint).exists():
         raise UsageError(f"checkpoint {checkpoint} does not exist")
-    try:
-        return instance.policy(Path(checkpoint) if checkpoint is not None else None, **options)
-    except TypeError as exc:
-        if "unexpected keyword argument" not in str(exc):
-            raise
-        word = str(exc).rsplit("argument", 1)[-1].strip()
-        raise UsageError(f"method {method} has no option {word}") from None
+    return method_cls().policy(Path(checkpoint) if checkpoint is not None else None, **options)
 
 
 def servo(

@@ -52,6 +52,7 @@ def _params(cell: CellSpec, profile: str | None = None) -> dict[str, Any]:
 def check_servo(cell: CellSpec) -> list[str]:
     """Every problem with a servo cell's names, without running anything."""
     from vsbench import plugins
+    from vsbench.methods import check_policy_options
     from vsbench.offsets import preset_ranges
     from vsbench.servo.control import ServoSettings
     from vsbench.suites.spec import SuiteDataset
@@ -61,6 +62,7 @@ def check_servo(cell: CellSpec) -> list[str]:
             _params(cell, profile)
         params = _params(cell)
         method = plugins.get("method", params["method"]).obj
+        check_policy_options(method, params.get("options", {}))
         for scenario in params.get("scenarios", DEFAULT_SCENARIOS):
             preset_ranges(scenario)
         ServoSettings(**params.get("servo", {}))
