@@ -6,6 +6,10 @@ the wall clock between the ends of consecutive training batches after a warm-up 
 included, validation excluded). The target is a ratio of at least 0.95.
 
     python benchmarks/bench_train.py --size 64 --pairs 704 --epochs 2
+    python benchmarks/bench_train.py --sizes 32 64 --pairs 96
+
+Any subset of the options works: a size that --pairs gives no count for takes the default.
+Each size's row is printed as soon as it is measured.
 """
 
 from __future__ import annotations
@@ -15,9 +19,11 @@ import contextlib
 import json
 import tempfile
 import time
+from typing import NoReturn
 
 import torch
 
+from vsbench.errors import VsbenchError
 from vsbench.losses import MseLoss
 from vsbench.models.factory import create_model
 from vsbench.models.modules import images_to_input
@@ -83,44 +89,114 @@ def bare_loop(data: SyntheticPairs, args: argparse.Namespace, precision: str) ->
     return samples / seconds
 
 
+DEFAULT_SIZES = [64]
+DEFAULT_PAIRS = 704  # at each size that --pairs gives no count for
+# ours_resnet18's stem (1/4) and its trunk's three 2x2 poolings need images of at least 32².
+MIN_SIZE = 32
+VAL_FRACTION = 0.1  # both paths split off the quick profile's validation share
+HEADER = (
+    "| size | pairs | vsbench train samples/s | bare loop samples/s (1st, 2nd) | ratio (>= 0.95) |"
+)
+
+
+def fail(parser: argparse.ArgumentParser, message: str) -> NoReturn:
+    """Stop with a one-line error (exit code 2), as argparse does but without the usage."""
+    parser.exit(2, f"{parser.prog}: error: {message}\n")
+
+
+def timed_batches(pairs: int, batch_size: int, epochs: int) -> int:
+    """How many training batches both timers count: those after the ``WARMUP`` first ones,
+    except the first of each epoch (its time would include the epoch's start)."""
+    n_val = min(pairs - 1, max(1, round(pairs * VAL_FRACTION)))  # as split_train_val
+    per_epoch = -(-(pairs - n_val) // batch_size)
+    return sum(1 for b in range(per_epoch * epochs) if b >= WARMUP and b % per_epoch != 0)
+
+
+def plan(parser: argparse.ArgumentParser, args: argparse.Namespace) -> list[tuple[int, int]]:
+    """``(size, pairs)`` per row: --pairs given fewer times than --sizes leaves the later sizes
+    the default count; anything that cannot be measured stops here, before any measurement."""
+    sizes = DEFAULT_SIZES if args.sizes is None else args.sizes
+    pairs = [] if args.pairs is None else args.pairs
+    if len(pairs) > len(sizes):
+        fail(
+            parser,
+            f"--pairs has {len(pairs)} values for {len(sizes)} size(s): give one per size, "
+            "or fewer (the later sizes take the default)",
+        )
+    if args.epochs < 1 or args.batch_size < 1:
+        fail(parser, f"--epochs {args.epochs} --batch-size {args.batch_size}: both must be >= 1")
+    rows = [(size, pairs[i] if i < len(pairs) else DEFAULT_PAIRS) for i, size in enumerate(sizes)]
+    for size, n in rows:
+        if size < MIN_SIZE:
+            fail(parser, f"size {size}: {ENCODER} needs images of at least {MIN_SIZE}²")
+        if n < 2 or timed_batches(n, args.batch_size, args.epochs) < 1:
+            fail(
+                parser,
+                f"{n} pairs at size {size}, batch {args.batch_size}, {args.epochs} epoch(s): "
+                f"no training batch is left to time after the {WARMUP} warm-up ones; "
+                "give more --pairs or --epochs, or a smaller --batch-size",
+            )
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--size", type=int, default=64)
-    parser.add_argument("--pairs", type=int, default=704)
+    parser.add_argument(
+        "--sizes", "--size", dest="sizes", type=int, nargs="+", help=f"default: {DEFAULT_SIZES}"
+    )
+    parser.add_argument(
+        "--pairs",
+        type=int,
+        nargs="+",
+        help="synthetic pairs per size, in the order of --sizes; sizes without one take "
+        f"{DEFAULT_PAIRS}",
+    )
     parser.add_argument("--epochs", type=int, default=2)
     parser.add_argument("--batch-size", type=int, default=32)
     parser.add_argument("--precision", default="auto")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--json", action="store_true", help="one JSON object per line and size")
     args = parser.parse_args()
+    rows = plan(parser, args)
+    try:
+        precision = resolve_precision(args.precision, "cpu")
+    except VsbenchError as exc:
+        fail(parser, str(exc))
 
-    precision = resolve_precision(args.precision, "cpu")
-    data = SyntheticPairs(args.pairs, args.size, seed=args.seed)
-    # Alternate the two so that drift in a shared machine's speed hits both alike.
-    bare_first = bare_loop(data, args, precision)
-    vsbench_path = lightning_path(data, args, precision)
-    bare_second = bare_loop(data, args, precision)
-    bare = (bare_first + bare_second) / 2
-    result = {
-        "encoder": ENCODER,
-        "size": args.size,
-        "batch_size": args.batch_size,
-        "precision": precision,
-        "torch_threads": torch.get_num_threads(),
-        "bare_samples_per_s": [round(bare_first, 2), round(bare_second, 2)],
-        "vsbench_samples_per_s": round(vsbench_path, 2),
-        "ratio": round(vsbench_path / bare, 3),
-        "target": 0.95,
-    }
-    if args.json:
-        print(json.dumps(result, indent=2))
-    else:
-        print(
-            f"{ENCODER} {args.size}², batch {args.batch_size}, {precision}, "
-            f"{result['torch_threads']} threads: vsbench train {vsbench_path:.1f} samples/s, "
-            f"bare loop {bare:.1f} samples/s ({bare_first:.1f}, {bare_second:.1f}); "
-            f"ratio {result['ratio']:.3f} (target >= 0.95)"
-        )
+    threads = torch.get_num_threads()
+    # Each row is printed as soon as it is measured, so that a later failure loses nothing.
+    if not args.json:
+        print(f"{ENCODER}, batch {args.batch_size}, {precision}, {threads} threads")
+        print(HEADER)
+        print("|" + "---|" * 5, flush=True)
+    for size, pairs in rows:
+        data = SyntheticPairs(pairs, size, seed=args.seed)
+        # Alternate the two so that drift in a shared machine's speed hits both alike.
+        bare_first = bare_loop(data, args, precision)
+        vsbench_path = lightning_path(data, args, precision)
+        bare_second = bare_loop(data, args, precision)
+        bare = (bare_first + bare_second) / 2
+        ratio = vsbench_path / bare
+        if args.json:
+            result = {
+                "encoder": ENCODER,
+                "size": size,
+                "pairs": pairs,
+                "batch_size": args.batch_size,
+                "precision": precision,
+                "torch_threads": threads,
+                "bare_samples_per_s": [round(bare_first, 2), round(bare_second, 2)],
+                "vsbench_samples_per_s": round(vsbench_path, 2),
+                "ratio": round(ratio, 3),
+                "target": 0.95,
+            }
+            print(json.dumps(result), flush=True)
+        else:
+            print(
+                f"| {size}² | {pairs} | {vsbench_path:.1f} | {bare:.1f} "
+                f"({bare_first:.1f}, {bare_second:.1f}) | {ratio:.3f} |",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

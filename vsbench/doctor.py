@@ -101,16 +101,34 @@ def check_robosuite() -> Check:
 
 
 def check_weights() -> list[Check]:
+    """One ok check per backbone with cached weights; one warning naming the backbones
+    without, with the command that fetches them."""
     from vsbench import plugins
+    from vsbench.models.backbone import parse_weights_source
 
     checks = []
+    fetchable: list[str] = []
+    unfetchable: list[str] = []
     for entry in plugins.registries()["backbone"].entries():
         path = entry.obj.find_local_weights()
-        if path is None:
-            detail = f"not cached locally ({entry.obj.weights_source}); pretrained=True will fail"
-            checks.append(Check(f"weights {entry.name}", "warn", detail))
-        else:
+        if path is not None:
             checks.append(Check(f"weights {entry.name}", "ok", str(path)))
+        elif parse_weights_source(entry.obj.weights_source) is not None:
+            fetchable.append(entry.name)
+        else:
+            unfetchable.append(entry.name)
+    if fetchable:
+        detail = (
+            f"no local ImageNet weights for {', '.join(fetchable)} (pretrained=True will fail); "
+            f"fetch them with: vsbench weights fetch {' '.join(fetchable)}"
+        )
+        checks.append(Check("weights", "warn", detail))
+    if unfetchable:
+        detail = (
+            f"no local weights for {', '.join(unfetchable)} and no source to fetch them from "
+            "(pretrained=True will fail); pass a weights file (--pretrained PATH)"
+        )
+        checks.append(Check("weights (no source)", "warn", detail))
     return checks
 
 

@@ -97,6 +97,7 @@ def test_no_cached_weights_fails_clearly(empty_caches: Path) -> None:
     with pytest.raises(WeightsNotFoundError, match="no local ImageNet weights") as info:
         create_encoder("ours_resnet18", pretrained=True)
     assert "\n" not in str(info.value)
+    assert "fetch them with: vsbench weights fetch resnet18" in str(info.value)
 
 
 def test_random_init_fallback_is_one_notice_and_is_recorded(
@@ -141,3 +142,29 @@ def test_cached_weights_load_with_pretrained_true(empty_caches: Path) -> None:
     encoder = create_encoder("siamese_resnet18", pretrained=True)
     assert encoder.provenance["weights"] == f"cache:{folder / 'model.safetensors'}"
     assert torch.equal(encoder.stem.bn1.running_var, state["bn1.running_var"])
+
+
+def test_weights_source_alone_tells_the_lookup_where_to_look(empty_caches: Path) -> None:
+    from vsbench.models.backbone import Backbone
+
+    class FromTimm(Backbone):
+        weights_source = "timm:tinynet_a.in1k"
+
+    class FromUrl(Backbone):
+        weights_source = f"url:https://example.org/files/tiny-[1].pth#sha256={'0' * 64}"
+
+    class Labelled(Backbone):
+        weights_source = "none published"
+
+    assert FromTimm.find_local_weights() is None and FromUrl.find_local_weights() is None
+    snapshot = empty_caches / "hf" / "models--timm--tinynet_a.in1k" / "snapshots" / "abc"
+    snapshot.mkdir(parents=True)
+    (snapshot / "model.safetensors").write_bytes(b"x")
+    hub = empty_caches / "torch" / "hub" / "checkpoints"
+    hub.mkdir(parents=True)
+    (hub / "tiny-1.pth").write_bytes(b"x")  # the URL's name is matched as it is, not as a glob
+    assert FromUrl.find_local_weights() is None
+    (hub / "tiny-[1].pth").write_bytes(b"x")
+    assert FromTimm.find_local_weights() == snapshot / "model.safetensors"
+    assert FromUrl.find_local_weights() == hub / "tiny-[1].pth"
+    assert Labelled.find_local_weights() is None

@@ -11,13 +11,19 @@ from vsbench.errors import UsageError
 
 
 def _pretrained(value: str) -> bool | str:
+    """``--pretrained``: True (cached ImageNet weights), "fetch" (download them first where
+    none are cached), False (random init) or an existing weights file."""
     lowered = value.lower()
     if lowered in ("true", "yes", "1", "imagenet"):
         return True
+    if lowered == "fetch":
+        return "fetch"
     if lowered in ("false", "no", "0", "none", "random"):
         return False
     if not Path(value).is_file():
-        raise UsageError(f"--pretrained {value}: expected true, false or an existing weights file")
+        raise UsageError(
+            f"--pretrained {value}: expected true, fetch, false or an existing weights file"
+        )
     return value
 
 
@@ -134,7 +140,11 @@ def add_commands(subparsers: Any) -> None:
     train.add_argument(
         "--max-train-pairs", type=int, help="train on a seeded random subset of this many pairs"
     )
-    train.add_argument("--pretrained", help="true, false or a weights file (default: profile's)")
+    train.add_argument(
+        "--pretrained",
+        help="true (cached ImageNet weights), fetch (download them first where none are "
+        "cached: vsbench weights fetch), false or a weights file (default: the profile's)",
+    )
     train.add_argument(
         "--allow-random-init",
         action="store_true",

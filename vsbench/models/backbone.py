@@ -6,9 +6,14 @@ below import it inside their bodies.
 
 from __future__ import annotations
 
+import glob
 import os
+import re
+from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 from typing import Any, ClassVar
+from urllib.parse import urlparse
 
 from vsbench.errors import UsageError, VsbenchError
 
@@ -33,7 +38,10 @@ class Backbone:
     feature_channels: ClassVar[int]
     mean: ClassVar[tuple[float, float, float]] = IMAGENET_MEAN
     std: ClassVar[tuple[float, float, float]] = IMAGENET_STD
-    # Where pretrained weights come from, e.g. "timm:resnet18.a1_in1k" or "torchvision:...".
+    # Where pretrained weights come from: "timm:resnet18.a1_in1k" (a timm pretrained tag),
+    # "torchvision:GoogLeNet_Weights.IMAGENET1K_V1" (a torchvision weights enum member) or
+    # "url:https://host/file.pth#sha256=<64 hex digits>"; `vsbench weights fetch` downloads
+    # from it. Anything else is a label only: nothing to fetch.
     weights_source: ClassVar[str] = ""
     # Where a local copy may already be: Hugging Face hub repos (timm) and torch hub file names.
     hf_repos: ClassVar[list[str]] = []
@@ -61,21 +69,42 @@ class Backbone:
 
     @classmethod
     def find_local_weights(cls) -> Path | None:
-        """The locally cached pretrained weights file, or None when there is none."""
-        return find_cached_file(cls.hf_repos, cls.hub_patterns)
+        """The locally cached pretrained weights file, or None when there is none.
+
+        Looks in the declared ``hf_repos`` and ``hub_patterns``, then where ``weights_source``
+        downloads to (``vsbench weights fetch``). Never downloads."""
+        found = find_cached_file(cls.hf_repos, cls.hub_patterns)
+        if found is None:
+            found = find_cached_file(*source_locations(cls.weights_source))
+        return found
 
     def resolve_weights(self, pretrained: bool | str | Path) -> Path | None:
-        """The weights file ``pretrained`` asks for (None: random init); records the choice."""
+        """The weights file ``pretrained`` asks for (None: random init); records the choice.
+
+        ``pretrained``: False or None (random init), True (the cached ImageNet weights),
+        ``"fetch"`` (the cached ones, downloaded first from ``weights_source`` where none are
+        cached) or a weights file."""
         if pretrained is False or pretrained is None:
             self.weights = "random"
             return None
-        if pretrained is True:
-            found = type(self).find_local_weights()
+        if pretrained is True or pretrained == FETCH:
+            cls = type(self)
+            found = cls.find_local_weights()
+            if found is None and pretrained == FETCH:
+                from vsbench.weights import fetch_weights
+
+                found = fetch_weights(backbone_name(cls), cls).path
             if found is None:
+                fetch = (
+                    f"fetch them with: vsbench weights fetch {backbone_name(cls)}, or "
+                    if parse_weights_source(self.weights_source) is not None
+                    else ""
+                )
                 raise WeightsNotFoundError(
-                    f"no local ImageNet weights for backbone {type(self).__name__} "
+                    f"no local ImageNet weights for backbone {cls.__name__} "
                     f"({self.weights_source}) in {', '.join(str(p) for p in weight_caches())}; "
-                    "pass a weights file (pretrained=PATH, --pretrained PATH) or allow random init"
+                    f"{fetch}pass a weights file (pretrained=PATH, --pretrained PATH) or allow "
+                    "random init"
                 )
             self.weights = f"cache:{found}"
             return found
@@ -84,6 +113,81 @@ class Backbone:
             raise UsageError(f"pretrained weights file {path} does not exist")
         self.weights = f"file:{path}"
         return path
+
+
+# The ``pretrained`` value that downloads the weights where none are cached.
+FETCH = "fetch"
+SOURCE_KINDS = ("timm", "torchvision", "url")
+SHA256 = re.compile(r"^[0-9a-f]{64}$")
+
+
+@dataclass(frozen=True)
+class WeightsSource:
+    """A parsed ``weights_source``: ``kind`` is "timm", "torchvision" or "url"; ``name`` the
+    timm pretrained tag, the torchvision weights ("GoogLeNet_Weights.IMAGENET1K_V1") or the
+    URL without its fragment; ``sha256`` the checksum a url: source declares ("" if none)."""
+
+    kind: str
+    name: str
+    sha256: str = ""
+
+    @property
+    def file_name(self) -> str:
+        """The file name a url: source is stored under in torch hub's checkpoints folder."""
+        return Path(urlparse(self.name).path).name if self.kind == "url" else ""
+
+
+def parse_weights_source(source: str) -> WeightsSource | None:
+    """``timm:NAME``, ``torchvision:Enum.MEMBER`` or ``url:URL#sha256=HEX`` as a
+    ``WeightsSource``; None for any other text (a label such as "none published").
+
+    Parsing does not check the checksum's form; ``vsbench weights fetch`` does."""
+    kind, colon, rest = source.strip().partition(":")
+    if not colon or kind not in SOURCE_KINDS or not rest:
+        return None
+    if kind != "url":
+        return WeightsSource(kind, rest)
+    url, _, fragment = rest.partition("#")
+    sha256 = fragment[len("sha256=") :] if fragment.startswith("sha256=") else ""
+    return WeightsSource(kind, url, sha256.lower())
+
+
+def source_locations(source: str) -> tuple[list[str], list[str]]:
+    """Where ``vsbench weights fetch`` stores the weights of ``source``, as the
+    ``(hf_repos, hub_patterns)`` that ``find_cached_file`` reads."""
+    parsed = parse_weights_source(source)
+    if parsed is None:
+        return [], []
+    if parsed.kind == "timm":
+        # timm hosts its pretrained tags on the Hugging Face hub as timm/<tag>.
+        return [f"timm/{parsed.name}"], []
+    if parsed.kind == "torchvision":
+        name = torchvision_file_name(parsed.name)
+        return [], [glob.escape(name)] if name else []
+    return [], [glob.escape(parsed.file_name)] if parsed.file_name else []
+
+
+@cache
+def torchvision_file_name(weights: str) -> str:
+    """The checkpoint file name of torchvision weights ("googlenet-1378be20.pth"), or ""
+    where torchvision is missing or has no such weights."""
+    try:
+        from torchvision.models import get_weight
+
+        url = get_weight(weights).url
+    except (ImportError, ValueError, KeyError):
+        return ""
+    return Path(urlparse(url).path).name
+
+
+def backbone_name(cls: type) -> str:
+    """The name ``cls`` is registered under, or its class name where it is not registered."""
+    from vsbench import plugins
+
+    for entry in plugins.registries()["backbone"]:
+        if entry.obj is cls:
+            return entry.name
+    return cls.__name__
 
 
 def torch_hub_dir() -> Path:
@@ -106,6 +210,7 @@ def hf_hub_cache() -> Path:
 
 
 def weight_caches() -> list[Path]:
+    """The folders pretrained weights are looked up in: torch hub's checkpoints, the HF hub."""
     return [torch_hub_dir() / "checkpoints", hf_hub_cache()]
 
 
