@@ -36,14 +36,19 @@ cells:
 
 metrics:
   rl: {label: RL, direction: down, format: .6f}
-  median_t: {label: median t error, direction: down, format: .2f, scale: 100, unit: cm}
-  median_r: {label: median θu error, direction: down, format: .3f, unit: rad}
+  median_t: {label: median t error, direction: down, format: .2f, scale: 100, unit: cm, group: median error, short: t}
+  median_r: {label: median θu error, direction: down, format: .3f, unit: rad, group: median error, short: θu}
   params: {label: params, direction: down, format: .2f, scale: 1.0e-6, unit: M}
   train_samples: {label: train samples, direction: up, format: .0f}
   train_time: {label: train time, direction: down, format: .0f, unit: s}
   inference_ms: {label: inference, direction: down, format: .2f, unit: ms/pair}
 
 columns: [rl, median_t, median_r, params, train_samples, train_time, inference_ms]
+# The LaTeX table a paper inputs fits one column of a two-column page; the training costs come
+# with `vsbench leaderboard publish cnn_design --latex-columns all`. Its cells show means only:
+# one test set gives no spread, and four `mean ± std` columns would not fit.
+latex_columns: [rl, median_t, median_r, params]
+latex_spread: false
 
 paper:
   single_vgg16: {rl: 0.000634, params: 134.3e6}

@@ -70,15 +70,15 @@ cells:
     profile_params: {quick: {fit: {epochs: 2}}}
 
 metrics:
-  size_mb: {label: model size, direction: down, format: .2f, unit: MB}
-  proximal_pe: {label: proximal PE, direction: down, format: .3f, unit: m}
-  proximal_re: {label: proximal RE, direction: down, format: .3f, unit: rad}
-  proximal_converged: {label: proximal converged, direction: up, format: .0f, scale: 100, unit: "%"}
-  proximal_pe_median: {label: proximal median PE, direction: down, format: .3f, unit: m}
-  proximal_closer: {label: proximal ended closer, direction: up, format: .0f, scale: 100, unit: "%"}
-  distal_pe: {label: distal PE, direction: down, format: .3f, unit: m}
-  distal_re: {label: distal RE, direction: down, format: .3f, unit: rad}
-  distal_converged: {label: distal converged, direction: up, format: .0f, scale: 100, unit: "%"}
+  size_mb: {label: model size, direction: down, format: .2f, unit: MB, short: size}
+  proximal_pe: {label: proximal PE, direction: down, format: .3f, unit: m, group: proximal, short: PE}
+  proximal_re: {label: proximal RE, direction: down, format: .3f, unit: rad, group: proximal, short: RE}
+  proximal_converged: {label: proximal converged, direction: up, format: .0f, scale: 100, unit: "%", group: proximal, short: converged}
+  proximal_pe_median: {label: proximal median PE, direction: down, format: .3f, unit: m, group: proximal, short: median PE}
+  proximal_closer: {label: proximal ended closer, direction: up, format: .0f, scale: 100, unit: "%", group: proximal, short: ended closer}
+  distal_pe: {label: distal PE, direction: down, format: .3f, unit: m, group: distal, short: PE}
+  distal_re: {label: distal RE, direction: down, format: .3f, unit: rad, group: distal, short: RE}
+  distal_converged: {label: distal converged, direction: up, format: .0f, scale: 100, unit: "%", group: distal, short: converged}
 
 columns:
   - size_mb
@@ -90,6 +90,12 @@ columns:
   - distal_pe
   - distal_re
   - distal_converged
+# The LaTeX table a paper inputs, like the paper's own: PE and RE means under proximal and
+# distal, beside the model size. Four `mean ± std` columns do not fit one column of a
+# two-column page, so it shows means (the other formats keep the spreads); every column comes
+# with `vsbench leaderboard publish switching --latex-columns all`.
+latex_columns: [size_mb, proximal_pe, proximal_re, distal_pe, distal_re]
+latex_spread: false
 
 paper:
   lsd_only: {size_mb: 64.65, proximal_pe: 0.042, proximal_re: 0.083, distal_pe: 0.079, distal_re: 0.121}

@@ -3,9 +3,11 @@ import io
 import json
 import shutil
 import subprocess
+from pathlib import Path
 
 import pytest
 
+from vsbench.cli import main
 from vsbench.leaderboard import table
 from vsbench.leaderboard.render import (
     publish,
@@ -17,6 +19,8 @@ from vsbench.leaderboard.render import (
 )
 from vsbench.suites.results import CellResult, MetricValue, read_result, write_result
 from vsbench.suites.spec import SuiteSpec
+
+PUBLISHED = Path(__file__).resolve().parents[2] / "leaderboards"
 
 SPEC = SuiteSpec.model_validate(
     {
@@ -106,10 +110,21 @@ def test_json_keeps_provenance_of_every_row(board):
 
 def test_latex_is_a_booktabs_table(board):
     text = to_latex(board)
-    for needle in [r"\toprule", r"\midrule", r"\bottomrule", r"\begin{tabular}{lrrr}"]:
+    for needle in [r"\toprule", r"\midrule", r"\bottomrule", r"\begin{tabular}{lrr}"]:
         assert needle in text
-    assert r"ours\_net & 0.0061 $\pm$ 0.0006 & 0.0007 & 70.0 \\" in text
-    assert r"RL $\downarrow$" in text
+    assert "Cell & RL & acc \\\\\n & $\\downarrow$ & (\\%) $\\uparrow$ \\\\\n" in text
+    assert r"ours\_net & 0.0061 $\pm$ 0.0006 & 70.0 \\" in text
+    assert r"broken\_net & failed & failed \\" in text
+    # The paper's figures: rows of their own under a marked rule, in the same columns.
+    paper = r"\midrule" + "\n" + r"\multicolumn{3}{l}{\emph{Paper}} \\" + "\n"
+    assert paper + r"ours\_net & 0.0007 & --- \\" + "\n" + r"\bottomrule" in text
+    assert "a paper" in text.split(r"\caption{")[1].split("\n")[0]
+    assert text.isascii()
+
+
+def test_latex_without_spread_shows_means(board):
+    board.latex_spread = False
+    assert r"ours\_net & 0.0061 & 70.0 \\" in to_latex(board)
 
 
 def test_results_round_trip_through_files(tmp_path):
@@ -133,6 +148,60 @@ def test_html_is_self_contained(board):
     assert "<script src" not in page and "<link" not in page
     assert 'src="http' not in page and 'href="http' not in page
     assert "<svg" in page
+
+
+def test_render_rebuilds_every_format_from_the_published_json(board, tmp_path, capsys):
+    formats = ["md", "csv", "json", "tex", "html", "png"]
+    publish(board, tmp_path / "published", formats)
+    source = tmp_path / "published" / "toy.json"
+    argv = ["leaderboard", "render", str(source), "--out", str(tmp_path / "again")]
+    assert main([*argv, "--formats", ",".join(formats)]) == 0
+    output = capsys.readouterr()
+    assert output.out.split() == [str(tmp_path / "again" / f"toy.{fmt}") for fmt in formats]
+    assert output.err == ""  # the JSON carries every field rendering needs
+    for fmt in ["md", "csv", "json", "tex", "html"]:
+        again = (tmp_path / "again" / f"toy.{fmt}").read_text()
+        assert again == (tmp_path / "published" / f"toy.{fmt}").read_text(), fmt
+    assert (tmp_path / "again" / "toy.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_render_writes_beside_the_json_and_takes_the_latex_columns(board, tmp_path):
+    publish(board, tmp_path, ["json"])
+    argv = ["leaderboard", "render", str(tmp_path / "toy.json"), "--formats", "tex"]
+    assert main([*argv, "--latex-columns", "all"]) == 0
+    assert r"\begin{table*}[t]" in (tmp_path / "toy.tex").read_text()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["toy.json", "toy.tex"]
+
+
+@pytest.mark.parametrize("name", ["cnn_design", "switching"])
+def test_published_boards_render_again_from_their_json(name, tmp_path, capsys):
+    """The published Markdown, CSV and HTML are what ``render`` makes from the published
+    JSON: nothing in them was typed; the JSON predates the LaTeX presentation fields, which
+    come from the suite spec, and says so."""
+    published = PUBLISHED / f"{name}.json"
+    argv = ["leaderboard", "render", str(published), "--out", str(tmp_path)]
+    assert main([*argv, "--formats", "md,csv,html,json"]) == 0
+    assert f"taken from the suite spec {name}.yaml" in capsys.readouterr().err
+    for fmt in ["md", "csv", "html"]:
+        assert (tmp_path / f"{name}.{fmt}").read_text() == (PUBLISHED / f"{name}.{fmt}").read_text()
+    again = json.loads((tmp_path / f"{name}.json").read_text())
+    original = json.loads(published.read_text())
+    assert again["rows"] == original["rows"]  # values, paper figures and provenance
+    for key in original:
+        if key != "metrics":
+            assert again[key] == original[key], key
+    for key, metric in original["metrics"].items():
+        assert {k: again["metrics"][key][k] for k in metric} == metric
+
+
+def test_render_names_a_file_that_is_not_a_board(tmp_path, capsys):
+    (tmp_path / "toy.json").write_text(json.dumps({"name": "toy", "rows": []}))
+    assert main(["leaderboard", "render", str(tmp_path / "toy.json")]) == 2
+    error = capsys.readouterr().err.strip()
+    assert error == (
+        f"vsbench: error: {tmp_path / 'toy.json'}: field 'profile' is missing; "
+        "is it a NAME.json of vsbench leaderboard publish?"
+    )
 
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")

@@ -190,7 +190,7 @@ def test_unknown_field_without_a_close_name_lists_the_allowed_ones(tmp_path):
         load_spec(path)
     assert str(error.value) == (
         f"{path}: unknown field 'zzz' in metrics.rl "
-        "(allowed: label, direction, format, scale, unit)"
+        "(allowed: label, direction, format, scale, unit, group, short)"
     )
 
 

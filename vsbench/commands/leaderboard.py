@@ -1,4 +1,4 @@
-"""`vsbench leaderboard show|publish`."""
+"""`vsbench leaderboard show|publish|render`."""
 
 from __future__ import annotations
 
@@ -19,22 +19,46 @@ def cmd_show(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_publish(args: argparse.Namespace) -> int:
+def _formats(value: str) -> list[str]:
     from vsbench.leaderboard import FORMATS
-    from vsbench.leaderboard.publish import load_board
-    from vsbench.leaderboard.render import publish
-    from vsbench.suites.cache import ensure_writable
 
-    formats = [f.strip() for f in args.formats.split(",") if f.strip()]
+    formats = [f.strip() for f in value.split(",") if f.strip()]
     unknown = [f for f in formats if f not in FORMATS]
     if unknown or not formats:
         raise UsageError(
             f"--formats: unknown format {unknown[0] if unknown else '(none)'!r} "
             f"(allowed: {','.join(FORMATS)})"
         )
+    return formats
+
+
+def cmd_publish(args: argparse.Namespace) -> int:
+    from vsbench.leaderboard.publish import load_board
+    from vsbench.leaderboard.render import publish
+    from vsbench.suites.cache import ensure_writable
+
+    formats = _formats(args.formats)
     board = load_board(args.name, args.profile, args.results)
     out = ensure_writable(args.out, "leaderboard output")
-    for path in publish(board, out, formats):
+    for path in publish(board, out, formats, args.latex_columns):
+        print(path)
+    return 0
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    import sys
+
+    from vsbench.leaderboard.publish import load_published
+    from vsbench.leaderboard.render import publish
+    from vsbench.suites.cache import ensure_writable
+
+    formats = _formats(args.formats)
+    board, notes = load_published(args.board)
+    for note in notes:
+        print(f"note: {note}", file=sys.stderr)
+    out = args.out if args.out is not None else args.board.parent
+    out = ensure_writable(out, "leaderboard output")
+    for path in publish(board, out, formats, args.latex_columns):
         print(path)
     return 0
 
@@ -61,3 +85,30 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
         if name == "publish":
             action.add_argument("--formats", default=",".join(FORMATS), help="comma list")
             action.add_argument("--out", type=Path, default=Path("leaderboards"))
+            _latex_columns_option(action)
+
+    render = actions.add_parser(
+        "render",
+        help="render the formats of a board again from its published NAME.json",
+        description="Rebuild a leaderboard from a NAME.json that publish wrote (its numbers, "
+        "labels and provenance as they are) and render other formats from it.",
+    )
+    render.add_argument("board", type=Path, help="a published NAME.json")
+    render.add_argument(
+        "--formats",
+        default=",".join(f for f in FORMATS if f != "json"),
+        help="comma list (default: every format but json)",
+    )
+    render.add_argument("--out", type=Path, help="output folder (default: the JSON's folder)")
+    _latex_columns_option(render)
+    render.set_defaults(handler=cmd_render)
+
+
+def _latex_columns_option(action: argparse.ArgumentParser) -> None:
+    action.add_argument(
+        "--latex-columns",
+        choices=["paper", "all"],
+        default="paper",
+        help="the LaTeX table's columns: paper (the suite's latex_columns, one column of a "
+        "two-column page; default) or all (every column, in a table* across the page)",
+    )

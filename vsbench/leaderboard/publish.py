@@ -9,7 +9,7 @@ from vsbench.errors import UsageError
 from vsbench.leaderboard import table
 from vsbench.suites import cache
 from vsbench.suites.results import load_results
-from vsbench.suites.spec import SuiteSpec
+from vsbench.suites.spec import SuiteSpec, group_problem, load_spec
 
 
 def results_folder(name: str, profile: str, results: Path | None = None) -> Path:
@@ -39,6 +39,87 @@ def load_board(name: str, profile: str = "quick", results: Path | None = None) -
     profiles = {r.profile for r in results_list}
     shown = profiles.pop() if len(profiles) == 1 else profile
     return table.build(spec, shown, results_list)
+
+
+# What a published NAME.json must hold to be rendered again.
+PUBLISHED_FIELDS = ("name", "profile", "primary_metric", "metrics", "columns", "rows")
+# Presentation fields of the suite spec that a NAME.json published before they existed lacks.
+PRESENTATION_FIELDS = ("latex_columns", "latex_spread")
+METRIC_PRESENTATION_FIELDS = ("group", "short")
+
+
+def load_published(path: Path) -> tuple[table.Leaderboard, list[str]]:
+    """The board a published ``NAME.json`` holds, exactly as it was rendered, and notes on what
+    it lacked. Every number, label, format and provenance comes from the file; only the
+    presentation fields it predates (``PRESENTATION_FIELDS``, ``METRIC_PRESENTATION_FIELDS``)
+    come from the registered suite spec of the same name, or keep their defaults."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UsageError(f"no published leaderboard {path}") from None
+    except json.JSONDecodeError as exc:
+        raise UsageError(f"{path}: not JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise UsageError(f"{path}: a published leaderboard is a JSON object")
+    missing = [key for key in PUBLISHED_FIELDS if key not in data]
+    if missing:
+        raise UsageError(
+            f"{path}: field {missing[0]!r} is missing; is it a NAME.json of "
+            "vsbench leaderboard publish?"
+        )
+    if not isinstance(data["name"], str) or Path(data["name"]).name != data["name"]:
+        raise UsageError(f"{path}: field 'name': {data['name']!r} is not a leaderboard name")
+    notes = _fill_presentation(path, data)
+    try:
+        board = table.from_json(data)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise UsageError(f"{path}: not a leaderboard vsbench can render: {exc}") from None
+    for key in board.columns:
+        if key not in board.metrics:
+            raise UsageError(f"{path}: columns: {key!r} is not one of its metrics")
+    for key in board.latex_columns:
+        if key not in board.columns:
+            raise UsageError(f"{path}: latex_columns: {key!r} is not one of its columns")
+    problem = group_problem(board.columns, board.metrics) or group_problem(
+        board.latex_columns, board.metrics
+    )
+    if problem:
+        raise UsageError(f"{path}: {problem}")
+    return board, notes
+
+
+def _fill_presentation(path: Path, data: dict) -> list[str]:
+    """Put into ``data`` the presentation fields it lacks, from the registered suite spec of
+    its name; the notes say which came from where."""
+    from vsbench.suites.runner import suite_files
+
+    lacking = [key for key in PRESENTATION_FIELDS if key not in data]
+    lacking_metric = sorted(
+        {
+            field
+            for metric in data["metrics"].values()
+            for field in METRIC_PRESENTATION_FIELDS
+            if isinstance(metric, dict) and field not in metric
+        }
+    )
+    if not lacking and not lacking_metric:
+        return []
+    fields = ", ".join([*lacking, *(f"metrics.*.{field}" for field in lacking_metric)])
+    known = suite_files()
+    if data["name"] not in known:
+        return [f"{path} has no {fields}: defaults (no registered suite {data['name']!r})"]
+    spec_file = known[data["name"]][0]
+    spec = load_spec(spec_file)
+    for key in lacking:
+        data[key] = getattr(spec, key)
+    absent = [key for key in data.get("latex_columns") or [] if key not in data["columns"]]
+    if absent:
+        raise UsageError(f"{spec_file}: latex_columns: {absent[0]!r} is not a column of {path}")
+    for key, metric in data["metrics"].items():
+        if key in spec.metrics and isinstance(metric, dict):
+            for field in METRIC_PRESENTATION_FIELDS:
+                metric.setdefault(field, getattr(spec.metrics[key], field))
+    return [f"{path} has no {fields}: taken from the suite spec {spec_file.name}"]
 
 
 def terminal_table(board: table.Leaderboard):  # -> rich.table.Table

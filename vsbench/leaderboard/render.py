@@ -5,12 +5,15 @@ from __future__ import annotations
 import csv
 import html
 import io
+import itertools
 import json
+import unicodedata
 from collections.abc import Callable
 from pathlib import Path
 
+from vsbench.errors import UsageError
 from vsbench.leaderboard import FORMATS  # noqa: F401 (the formats renderers exist for)
-from vsbench.leaderboard.table import Leaderboard, Row
+from vsbench.leaderboard.table import ARROWS, Leaderboard, Row
 
 
 def header_cells(board: Leaderboard) -> list[tuple[str, str, bool]]:
@@ -92,6 +95,8 @@ def to_json(board: Leaderboard) -> str:
         "paper_source": board.paper_source,
         "metrics": {key: metric.model_dump() for key, metric in board.metrics.items()},
         "columns": board.columns,
+        "latex_columns": board.latex_columns,
+        "latex_spread": board.latex_spread,
         "rows": [
             {
                 "cell": row.cell,
@@ -107,36 +112,238 @@ def to_json(board: Leaderboard) -> str:
     return json.dumps(data, indent=2, ensure_ascii=False, default=str) + "\n"
 
 
-def _latex_escape(text: str) -> str:
-    for char, escaped in [
-        ("\\", r"\textbackslash{}"),
-        ("_", r"\_"),
-        ("%", r"\%"),
-        ("&", r"\&"),
-        ("#", r"\#"),
-        ("$", r"\$"),
-    ]:
-        text = text.replace(char, escaped)
-    return text.replace("↓", r"$\downarrow$").replace("↑", r"$\uparrow$").replace("—", "--")
+# What pdflatex reads as markup, written so that it prints as itself.
+LATEX_SPECIAL = {
+    "\\": r"\textbackslash{}",
+    "_": r"\_",
+    "%": r"\%",
+    "&": r"\&",
+    "#": r"\#",
+    "$": r"\$",
+    "{": r"\{",
+    "}": r"\}",
+    "~": r"\textasciitilde{}",
+    "^": r"\textasciicircum{}",
+    # The default OT1 font encoding prints these as other glyphs in text.
+    "<": r"$<$",
+    ">": r"$>$",
+    "|": r"$|$",
+}
+
+# Sequences written as one piece of mathematics (``θu`` is the axis-angle vector).
+LATEX_SEQUENCES = {"θu": r"$\theta u$"}
+
+# Every non-ASCII character vsbench writes to LaTeX: anything else is an error at publish time
+# (pdflatex stops at a Unicode character it has no definition for).
+LATEX_UNICODE = {
+    "±": r"$\pm$",
+    "↓": r"$\downarrow$",
+    "↑": r"$\uparrow$",
+    "→": r"$\rightarrow$",
+    "←": r"$\leftarrow$",
+    "×": r"$\times$",
+    "·": r"$\cdot$",
+    "−": r"$-$",
+    "≤": r"$\leq$",
+    "≥": r"$\geq$",
+    "≈": r"$\approx$",
+    "‖": r"$\|$",
+    "°": r"$^\circ$",
+    "²": r"$^2$",
+    "³": r"$^3$",
+    "µ": r"$\mu$",  # MICRO SIGN
+    "—": "---",
+    "–": "--",
+    "…": r"\ldots{}",
+    "‘": "`",
+    "’": "'",
+    "“": "``",
+    "”": "''",
+    "\u00a0": "~",
+    # Greek letters, as mathematics.
+    "α": r"$\alpha$",
+    "β": r"$\beta$",
+    "γ": r"$\gamma$",
+    "δ": r"$\delta$",
+    "ε": r"$\varepsilon$",
+    "ζ": r"$\zeta$",
+    "η": r"$\eta$",
+    "θ": r"$\theta$",
+    "ι": r"$\iota$",
+    "κ": r"$\kappa$",
+    "λ": r"$\lambda$",
+    "μ": r"$\mu$",
+    "ν": r"$\nu$",
+    "ξ": r"$\xi$",
+    "π": r"$\pi$",
+    "ρ": r"$\rho$",
+    "σ": r"$\sigma$",
+    "τ": r"$\tau$",
+    "υ": r"$\upsilon$",
+    "φ": r"$\phi$",
+    "χ": r"$\chi$",
+    "ψ": r"$\psi$",
+    "ω": r"$\omega$",
+    "Γ": r"$\Gamma$",
+    "Δ": r"$\Delta$",
+    "Θ": r"$\Theta$",
+    "Λ": r"$\Lambda$",
+    "Ξ": r"$\Xi$",
+    "Π": r"$\Pi$",
+    "Σ": r"$\Sigma$",
+    "Υ": r"$\Upsilon$",
+    "Φ": r"$\Phi$",
+    "Ψ": r"$\Psi$",
+    "Ω": r"$\Omega$",
+}
+
+# Accented Latin letters (an author's name in a paper source) as a letter and an accent.
+LATEX_ACCENTS = {
+    "\u0301": "'",
+    "\u0300": "`",
+    "\u0302": "^",
+    "\u0308": '"',
+    "\u0303": "~",
+    "\u0327": "c",
+    "\u030a": "r",
+    "\u030c": "v",
+}
 
 
-def to_latex(board: Leaderboard) -> str:
-    headers = ["Cell", *(title for _, title, _ in header_cells(board))]
+def _accented(char: str) -> str | None:
+    """``é`` as ``\\'{e}``; None where ``char`` is not an ASCII letter with one accent."""
+    parts = unicodedata.normalize("NFD", char)
+    if len(parts) == 2 and parts[0].isascii() and parts[0].isalpha() and parts[1] in LATEX_ACCENTS:
+        return f"\\{LATEX_ACCENTS[parts[1]]}{{{parts[0]}}}"
+    return None
+
+
+def latex_text(text: str, where: str) -> str:
+    """``text`` as LaTeX that pdflatex prints as it reads: markup characters escaped, the
+    non-ASCII characters of ``LATEX_UNICODE`` as LaTeX; any other raises a UsageError naming
+    the character and ``where`` the text came from."""
+    out = []
+    i = 0
+    while i < len(text):
+        sequence = next((s for s in LATEX_SEQUENCES if text.startswith(s, i)), None)
+        if sequence is not None:
+            out.append(LATEX_SEQUENCES[sequence])
+            i += len(sequence)
+            continue
+        char = text[i]
+        i += 1
+        if char in LATEX_SPECIAL:
+            out.append(LATEX_SPECIAL[char])
+        elif char in "\n\t\r":
+            out.append(" ")
+        elif char.isascii() and char.isprintable():
+            out.append(char)
+        elif char in LATEX_UNICODE:
+            out.append(LATEX_UNICODE[char])
+        elif (accented := _accented(char)) is not None:
+            out.append(accented)
+        else:
+            name = unicodedata.name(char, "unnamed")
+            raise UsageError(
+                f"{where}: character {char!r} (U+{ord(char):04X} {name}) has no LaTeX form; "
+                "write it in ASCII or add it to LATEX_UNICODE in vsbench/leaderboard/render.py"
+            )
+    return "".join(out)
+
+
+def _latex_number(text: str) -> str:
+    """A formatted number with a typeset minus sign, or the no-value dash."""
+    if text == "—":
+        return "---"
+    return latex_text(text, "a number").replace("-", "$-$")
+
+
+def _latex_header(board: Leaderboard, key: str) -> tuple[str, str]:
+    """The two lines of a metric's column head: its short label (else its label), and its
+    unit and direction, ``(m) $\\downarrow$``. Two short lines keep a column as narrow as its
+    numbers."""
+    metric = board.metrics[key]
+    field = "short" if metric.short else "label"
+    where = f"leaderboard {board.name}, metrics.{key}"
+    title = latex_text(getattr(metric, field), f"{where}.{field}")
+    unit = f"({latex_text(metric.unit, f'{where}.unit')}) " if metric.unit else ""
+    return title, unit + LATEX_UNICODE[ARROWS[metric.direction]]
+
+
+def _latex_group_header(board: Leaderboard, keys: list[str]) -> list[str]:
+    """The header row of the groups over the metric columns, and its rules: one
+    ``\\multicolumn`` and ``\\cmidrule(lr)`` per run of columns of one group. Empty where no
+    column has a group."""
+    if not any(board.metrics[key].group for key in keys):
+        return []
+    cells, rules = [""], []
+    column = 2  # the first metric's column; the cell names are column 1
+    for group, run in itertools.groupby(keys, key=lambda key: board.metrics[key].group):
+        run_keys = list(run)
+        width = len(run_keys)
+        if group:
+            where = f"leaderboard {board.name}, metrics.{run_keys[0]}.group"
+            title = latex_text(group, where)
+            cells.append(rf"\multicolumn{{{width}}}{{c}}{{{title}}}")
+            rules.append(rf"\cmidrule(lr){{{column}-{column + width - 1}}}")
+        else:
+            cells += [""] * width
+        column += width
+    return [" & ".join(cells) + r" \\", "".join(rules)]
+
+
+def _latex_cell(board: Leaderboard, row: Row, key: str) -> str:
+    measured = row.values.get(key)
+    if row.status != "ok":
+        return "failed"
+    if measured is None or measured.value is None:
+        return _latex_number("—")
+    text = _latex_number(board.number(key, measured.value))
+    if board.latex_spread and measured.spread is not None:
+        text += r" $\pm$ " + _latex_number(board.number(key, measured.spread))
+    return text
+
+
+def to_latex(board: Leaderboard, columns: str = "paper") -> str:
+    """A booktabs table: with ``columns="paper"`` the board's ``latex_columns`` in a ``table``
+    that fits one column of a two-column paper; with ``"all"`` every column, in a ``table*``
+    across both. Metrics with a ``group`` share a header over their ``short`` labels. Where
+    the paper reports figures for the columns shown, its rows follow ours, below a rule."""
+    keys = board.columns_for_latex(columns)
+    environment = "table*" if columns == "all" else "table"
+    name = latex_text(board.name, "leaderboard name")
+    paper_rows = [r for r in board.rows if any(r.paper.get(key) is not None for key in keys)]
+    caption = f"{name}, measured with vsbench (profile {latex_text(board.profile, 'profile')})."
+    if paper_rows:
+        source = latex_text(board.paper_source, f"leaderboard {board.name}, paper_source")
+        caption += r" Under \emph{Paper}: the figures the paper reports" + (
+            f", from {source}." if source else "."
+        )
     lines = [
-        "% Generated by vsbench leaderboard publish; needs \\usepackage{booktabs}.",
-        r"\begin{table}[t]",
+        f"% Generated by vsbench leaderboard publish or render ({board.name}.json); do not edit.",
+        "% Needs \\usepackage{booktabs}.",
+        rf"\begin{{{environment}}}[t]",
         r"\centering",
-        rf"\caption{{{_latex_escape(board.name)} (profile {_latex_escape(board.profile)})}}",
+        rf"\caption{{{caption}}}",
         rf"\label{{tab:{board.name}}}",
-        rf"\begin{{tabular}}{{l{'r' * (len(headers) - 1)}}}",
+        r"\footnotesize",
+        r"\setlength{\tabcolsep}{3pt}",
+        rf"\begin{{tabular}}{{l{'r' * len(keys)}}}",
         r"\toprule",
-        " & ".join(_latex_escape(h) for h in headers) + r" \\",
+        *_latex_group_header(board, keys),
+        " & ".join(["Cell", *(_latex_header(board, key)[0] for key in keys)]) + r" \\",
+        " & ".join(["", *(_latex_header(board, key)[1] for key in keys)]) + r" \\",
         r"\midrule",
     ]
     for row in board.rows:
-        texts = [_latex_escape(t).replace("±", r"$\pm$") for t in row_texts(board, row)]
-        lines.append(" & ".join([_latex_escape(row.cell), *texts]) + r" \\")
-    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table}", ""]
+        cells = [_latex_cell(board, row, key) for key in keys]
+        lines.append(" & ".join([latex_text(row.cell, "cell id"), *cells]) + r" \\")
+    if paper_rows:
+        lines += [r"\midrule", rf"\multicolumn{{{len(keys) + 1}}}{{l}}{{\emph{{Paper}}}} \\"]
+        for row in paper_rows:
+            cells = [_latex_number(board.number(key, row.paper.get(key))) for key in keys]
+            lines.append(" & ".join([latex_text(row.cell, "cell id"), *cells]) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}", rf"\end{{{environment}}}", ""]
     return "\n".join(lines)
 
 
@@ -270,10 +477,22 @@ TEXT_RENDERERS: dict[str, Callable[[Leaderboard], str]] = {
 }
 
 
-def publish(board: Leaderboard, out: Path, formats: list[str]) -> list[Path]:
-    """Write ``out/<name>.<format>`` for each format; each file is replaced atomically."""
+def publish(
+    board: Leaderboard, out: Path, formats: list[str], latex_columns: str = "paper"
+) -> list[Path]:
+    """Write ``out/<name>.<format>`` for each format; each file is replaced atomically.
+
+    Every text is rendered before the first file is written, so a board that cannot be
+    rendered (a character LaTeX has no form for, say) replaces none of the published files.
+    ``latex_columns`` picks the LaTeX table's columns: ``paper`` or ``all``."""
     from vsbench.atomic import atomic_write, write_text_atomic
 
+    texts = {}
+    for fmt in formats:
+        if fmt == "tex":
+            texts[fmt] = to_latex(board, latex_columns)
+        elif fmt != "png":
+            texts[fmt] = TEXT_RENDERERS[fmt](board)
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for fmt in formats:
@@ -281,6 +500,6 @@ def publish(board: Leaderboard, out: Path, formats: list[str]) -> list[Path]:
         if fmt == "png":
             atomic_write(target, lambda temp: to_png(board, temp))
         else:
-            write_text_atomic(target, TEXT_RENDERERS[fmt](board))
+            write_text_atomic(target, texts[fmt])
         written.append(target)
     return written

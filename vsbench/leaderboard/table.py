@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from vsbench.errors import UsageError
 from vsbench.suites.results import CellResult, MetricValue
 from vsbench.suites.spec import MetricSpec, SuiteSpec
 
@@ -32,6 +33,18 @@ class Leaderboard:
     metrics: dict[str, MetricSpec]
     rows: list[Row]
     paper_source: str = ""
+    # The columns of the LaTeX table a paper shows (empty: ``columns``), and whether its cells
+    # show the spread: presentation only, from the suite spec.
+    latex_columns: list[str] = field(default_factory=list)
+    latex_spread: bool = True
+
+    def columns_for_latex(self, which: str) -> list[str]:
+        """``paper``: the columns a paper shows; ``all``: every column of the board."""
+        if which == "all":
+            return list(self.columns)
+        if which == "paper":
+            return list(self.latex_columns or self.columns)
+        raise UsageError(f"--latex-columns: unknown choice {which!r} (allowed: paper, all)")
 
     def header(self, key: str) -> str:
         """Column title with the metric's direction, e.g. ``RL ↓``."""
@@ -100,6 +113,41 @@ def build(spec: SuiteSpec, profile: str, results: list[CellResult]) -> Leaderboa
         metrics=dict(spec.metrics),
         rows=rows,
         paper_source=spec.paper_source,
+        latex_columns=list(spec.latex_columns or spec.columns),
+        latex_spread=spec.latex_spread,
+    )
+
+
+def from_json(data: dict[str, Any]) -> Leaderboard:
+    """The board a published ``NAME.json`` holds (what ``render.to_json`` wrote), as it was
+    rendered: its metric specs, columns, rows, paper figures and provenance."""
+    metrics = {key: MetricSpec.model_validate(spec) for key, spec in data["metrics"].items()}
+    rows = [
+        Row(
+            cell=row["cell"],
+            status=row["status"],
+            values={
+                key: None if value is None else MetricValue.model_validate(value)
+                for key, value in row["metrics"].items()
+            },
+            paper=dict(row.get("paper") or {}),
+            error=row.get("error"),
+            provenance=dict(row.get("provenance") or {}),
+        )
+        for row in data["rows"]
+    ]
+    columns = list(data["columns"])
+    return Leaderboard(
+        name=data["name"],
+        description=data.get("description", ""),
+        profile=data["profile"],
+        primary_metric=data["primary_metric"],
+        columns=columns,
+        metrics=metrics,
+        rows=rows,
+        paper_source=data.get("paper_source", ""),
+        latex_columns=list(data.get("latex_columns") or columns),
+        latex_spread=bool(data.get("latex_spread", True)),
     )
 
 

@@ -75,6 +75,11 @@ class MetricSpec(Strict):
     format: str = ".4g"
     scale: float = 1.0
     unit: str = ""
+    # Presentation only (not part of a cell's cache key): the LaTeX table heads the columns of
+    # one group with the group's name over them, each column with its ``short`` label beneath
+    # (``group: proximal``, ``short: PE``); empty ``short``: the label.
+    group: str = ""
+    short: str = ""
 
 
 class SuiteSpec(Strict):
@@ -89,12 +94,23 @@ class SuiteSpec(Strict):
     columns: list[str]
     paper: dict[str, dict[str, float]] = Field(default_factory=dict)
     paper_source: str = ""
+    # Presentation only: the columns of the LaTeX table a paper shows (None: ``columns``; the
+    # rest with ``--latex-columns all``), and whether its cells show ``mean ± spread``.
+    latex_columns: list[str] | None = None
+    latex_spread: bool = True
 
     @model_validator(mode="after")
     def _consistent(self) -> SuiteSpec:
         unknown = [c for c in [self.primary_metric, *self.columns] if c not in self.metrics]
         if unknown:
             raise ValueError(f"metric {unknown[0]!r} is not defined under metrics:")
+        outside = [c for c in self.latex_columns or [] if c not in self.columns]
+        if outside:
+            raise ValueError(f"latex_columns: {outside[0]!r} is not one of columns:")
+        for field in ("columns", "latex_columns"):
+            problem = group_problem(getattr(self, field) or [], self.metrics)
+            if problem:
+                raise ValueError(f"{field}: {problem}")
         for cell in self.all_cells():
             for role in ("train", "val", "test"):
                 name = getattr(cell, role)
@@ -128,6 +144,21 @@ class SuiteSpec(Strict):
                     )
                 )
         return cells
+
+
+def group_problem(columns: list[str], metrics: dict[str, MetricSpec]) -> str | None:
+    """Why ``columns`` cannot be headed by their metrics' groups (the columns of a group must
+    stand side by side), or None."""
+    closed: set[str] = set()
+    previous = ""
+    for key in columns:
+        group = metrics[key].group
+        if group != previous:
+            closed.add(previous)
+            if group in closed and group:
+                return f"the columns of group {group!r} are not side by side (at {key!r})"
+        previous = group
+    return None
 
 
 def merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
