@@ -23,6 +23,7 @@ from vsbench.data.cache import content_key, datasets_dir, locked
 from vsbench.data.cache import home as vsbench_home
 from vsbench.errors import PluginError, UsageError, VsbenchError
 from vsbench.hookspecs import Register, hookimpl
+from vsbench.interrupts import Interrupted
 from vsbench.methods import (
     ARTIFACT_FILE,
     MODE_LSD,
@@ -96,6 +97,7 @@ __all__ = [
     "Executor",
     "Fusion",
     "Head",
+    "Interrupted",
     "Method",
     "Observation",
     "PluginError",

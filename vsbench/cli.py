@@ -11,6 +11,7 @@ from collections.abc import Callable, Sequence
 
 from vsbench import __version__
 from vsbench.errors import UsageError, VsbenchError
+from vsbench.interrupts import Interrupted, raise_on_signals
 
 # The command groups, in the order of ``vsbench --help``; each is a module of vsbench.commands.
 COMMAND_GROUPS = (
@@ -18,6 +19,7 @@ COMMAND_GROUPS = (
     "doctor",
     "data",
     "models",
+    "weights",
     "training",
     "servo",
     "suites",
@@ -46,12 +48,19 @@ def build_parser() -> Parser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command in ``argv``; return its exit status: 0, 1 (failed), 2 (bad input),
+    128 + N (stopped by signal N: 130 for Ctrl-C, 143 for SIGTERM)."""
     try:
-        args = build_parser().parse_args(argv)
-        handler: Handler = args.handler
-        return handler(args)
+        # SIGINT and SIGTERM raise Interrupted from here on, even inside Lightning's fit.
+        with raise_on_signals():
+            args = build_parser().parse_args(argv)
+            handler: Handler = args.handler
+            return handler(args)
     except VsbenchError as exc:
         print(f"vsbench: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except Interrupted as exc:
+        print(f"vsbench: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
         print("vsbench: interrupted", file=sys.stderr)

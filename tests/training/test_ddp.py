@@ -41,5 +41,7 @@ def test_ddp_on_two_cpu_processes(tmp_path: Path) -> None:
     assert lightning["strategy"] == "ddp" and lightning["devices"] == 2
     assert [row["epoch"] for row in summary.history] == [0, 1]
     assert (tmp_path / "run" / "best.safetensors").is_file()
-    assert "distributed_backend=gloo" in done.stderr + done.stdout
-    assert "Starting with 2 processes" in done.stderr + done.stdout
+    # Lightning's banner goes to the run's library log, not the terminal.
+    log = (tmp_path / "run" / "logs" / "lightning.log").read_text()
+    assert "distributed_backend=gloo" in log and "Starting with 2 processes" in log
+    assert "distributed_backend" not in done.stderr + done.stdout

@@ -17,6 +17,7 @@ import contextlib
 import multiprocessing
 import os
 import platform
+import signal
 import sys
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
@@ -197,6 +198,8 @@ def _init_worker(queue: Any) -> None:
     # Parallelism comes from the processes; a software GL rasterizer (Mesa llvmpipe) that also
     # starts a thread per core in each of them only oversubscribes the CPUs.
     os.environ.setdefault("LP_NUM_THREADS", "1")
+    # A terminal's Ctrl-C reaches the whole process group: the parent handles it alone.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent()
 
 

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import vsbench
-from vsbench import plugins, provenance
+from vsbench import interrupts, plugins, provenance
 from vsbench.atomic import write_json_atomic
 from vsbench.errors import UsageError
 from vsbench.profiles import Profile, get_profile
@@ -127,7 +128,10 @@ def plugins_used(spec: SuiteSpec, cell: CellSpec) -> list[str]:
 
 
 def execute_cell(prepared: PreparedCell, report: Report) -> CellResult:
-    """Run one cell; a failure becomes a failed result rather than an exception."""
+    """Run one cell; a failure becomes a failed result rather than an exception.
+
+    A SIGINT or SIGTERM raises ``Interrupted`` instead: an interrupted cell has no result.
+    """
     from vsbench import hardware
     from vsbench.suites import tasks
 
@@ -142,14 +146,17 @@ def execute_cell(prepared: PreparedCell, report: Report) -> CellResult:
         "cache_key": prepared.key,
         "git_commit": prepared.git_commit,
     }
-    try:
-        prepared.folder.mkdir(parents=True, exist_ok=True)
-        metrics, weights = tasks.run(prepared, lambda stage: report(prepared.cell.id, stage))
-        status, error = "ok", None
-    except Exception as exc:  # a failing cell must not stop the others
-        metrics, weights = {}, {}
-        status, error = "failed", f"{type(exc).__name__}: {exc}"
-        (prepared.folder / "error.txt").write_text(traceback.format_exc())
+    # Here too, not only on the command line: a cell may run in a worker process.
+    with interrupts.raise_on_signals():
+        try:
+            prepared.folder.mkdir(parents=True, exist_ok=True)
+            metrics, weights = tasks.run(prepared, lambda stage: report(prepared.cell.id, stage))
+            status, error = "ok", None
+        except Exception as exc:  # a failing cell must not stop the others
+            interrupts.raise_if_received()  # what an interrupt broke did not fail
+            metrics, weights = {}, {}
+            status, error = "failed", f"{type(exc).__name__}: {exc}"
+            (prepared.folder / "error.txt").write_text(traceback.format_exc())
     return CellResult(
         **base,
         status=status,
@@ -161,6 +168,24 @@ def execute_cell(prepared: PreparedCell, report: Report) -> CellResult:
         provenance=weights,
         finished_at=provenance.now(),
     )
+
+
+# How an interrupt's message names a cell's stage: "while cell ours_resnet18 was training".
+STAGE_WORDS = {"train": "training", "evaluate": "evaluating"}
+
+
+@contextmanager
+def _naming_interrupts(running: dict[str, str]) -> Iterator[None]:
+    """Complete the message of an ``Interrupted`` raised inside: what was running, that the
+    finished cells are kept, and how to resume."""
+    try:
+        yield
+    except interrupts.Interrupted as interrupted:
+        during = f" while {' and '.join(running.values())}" if running else ""
+        interrupted.context = (
+            f"{during}; finished cells are kept, run the same command again to resume it"
+        )
+        raise
 
 
 def results_folder(root: Path, suite: str, profile: str) -> Path:
@@ -176,7 +201,12 @@ def run_suite(
     results_root: Path | None = None,
     display: Any = None,
 ) -> SuiteOutcome:
-    """Run a suite; finished cells are reused from the cache and a killed run resumes."""
+    """Run a suite; finished cells are reused from the cache and a killed run resumes.
+
+    A SIGINT or SIGTERM (inside ``vsbench.interrupts.raise_on_signals``, as on the command
+    line) raises ``Interrupted`` naming the cells it stopped; they have no result, so the next
+    run reruns them, and the cells that finished before stay recorded.
+    """
     from vsbench.suites import datasets
     from vsbench.suites.display import Display
 
@@ -195,12 +225,20 @@ def run_suite(
 
     display = display or Display(spec.name, profile.name, len(spec.all_cells()))
     outcome = SuiteOutcome(spec, profile, folder)
-    with display:
+    running: dict[str, str] = {}  # what runs now, for the message of an interrupt
+
+    def report(cell_id: str, stage: str) -> None:
+        running[cell_id] = f"cell {cell_id} was {STAGE_WORDS.get(stage, f'at stage {stage}')}"
+        display.stage(cell_id, stage)
+
+    with display, _naming_interrupts(running):
         ready = {}
         for name, dataset in spec.datasets.items():
             if any(name in (c.train, c.val, c.test) for c in spec.all_cells()):
                 display.stage("data", f"dataset {name}")
+                running["data"] = f"dataset {name} was being prepared"
                 ready[name] = datasets.ensure(dataset, profile)
+        running.clear()
         pending = []
         for cell in spec.all_cells():
             config = cell_config(spec, profile, cell)
@@ -239,7 +277,8 @@ def run_suite(
                 )
             )
         executor = executor_entry.obj(jobs=jobs, address=address)
-        for prepared, result in executor.run(pending, execute_cell, display.stage):
+        for prepared, result in executor.run(pending, execute_cell, report):
+            running.pop(prepared.cell.id, None)
             if result.status == "ok":
                 write_result(prepared.folder / "result.json", result)
             write_result(folder / f"{prepared.cell.id}.json", result)

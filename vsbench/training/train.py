@@ -6,15 +6,21 @@ A run folder (``out``) holds, once ``train`` returns:
   provenance);
 - ``train.json``: settings, per-epoch validation history, best epoch and metrics, throughput,
   precision and provenance;
-- ``logs/metrics.csv`` (and ``logs/tensorboard/`` where TensorBoard is installed).
+- ``logs/metrics.csv`` (and ``logs/tensorboard/`` where TensorBoard is installed);
+- ``logs/lightning.log``: Lightning's log lines and the library warnings of the training,
+  which stay out of the terminal (``vsbench.quiet``).
+
+A training cut short by a signal raises ``vsbench.interrupts.Interrupted`` (SIGTERM always;
+SIGINT inside ``raise_on_signals``, as on the command line): ``train`` neither returns nor
+writes ``train.json`` for it.
 """
 
 from __future__ import annotations
 
 import contextlib
 import importlib.util
+import signal
 import time
-import warnings
 from pathlib import Path
 from typing import Any
 
@@ -23,8 +29,10 @@ import torch
 
 from vsbench.atomic import write_json_atomic
 from vsbench.errors import UsageError
+from vsbench.interrupts import Interrupted
 from vsbench.profiles import TrainingSchedule, get_profile
 from vsbench.provenance import git_commit, versions
+from vsbench.quiet import library_output
 from vsbench.training.precision import resolve_precision
 from vsbench.training.results import TRAIN_FILE, EvalResult, TrainResult
 
@@ -44,6 +52,24 @@ def _loggers(out: Path) -> list[Any]:
     if importlib.util.find_spec("tensorboard") is not None:
         loggers.append(TensorBoardLogger(str(out / "logs"), name="tensorboard", version=""))
     return loggers
+
+
+def _fit(trainer: Any, module: Any, train_loader: Any, val_loader: Any) -> None:
+    """``trainer.fit``, raising ``Interrupted`` where a SIGTERM cut it short."""
+    try:
+        from pytorch_lightning.utilities.exceptions import SIGTERMException
+    except ImportError:  # an older Lightning: fit returns, and received_sigterm tells
+        SIGTERMException = ()  # noqa: N806 (catches nothing)
+
+    try:
+        trainer.fit(module, train_loader, val_loader)
+    except SIGTERMException:
+        # Without vsbench's handler (``vsbench.interrupts``), Lightning answers SIGTERM by
+        # stopping at the next batch with this SystemExit, whose exit status is 0.
+        raise Interrupted(signal.SIGTERM) from None
+    if trainer.received_sigterm:
+        # Lightning let fit return after a SIGTERM (in the last batch, or an older version).
+        raise Interrupted(signal.SIGTERM)
 
 
 def train(
@@ -199,33 +225,31 @@ def train(
         save, settings.epochs if settings.finetune_epochs else 0, settings.finetune_lr
     )
     throughput = Throughput()
-    trainer = pl.Trainer(
-        max_epochs=settings.epochs + settings.finetune_epochs,
-        accelerator=accelerator,
-        devices=devices,
-        strategy=strategy,
-        num_nodes=num_nodes,
-        precision=precision,
-        logger=_loggers(out),
-        callbacks=[best, throughput],
-        deterministic="warn",
-        num_sanity_val_steps=0,
-        enable_checkpointing=False,
-        enable_progress_bar=progress,
-        enable_model_summary=progress,
-        log_every_n_steps=1,
-        default_root_dir=str(out),
-    )
     train_loader = make_loader(
         train_set, settings.batch_size, shuffle=True, seed=seed, num_workers=settings.num_workers
     )
     val_loader = make_loader(
         val_set, settings.batch_size, shuffle=False, seed=seed, num_workers=settings.num_workers
     )
-    with warnings.catch_warnings():
-        # Lightning's hint to raise num_workers: on a few shared cores, workers only add cost.
-        warnings.filterwarnings("ignore", message=".*does not have many workers.*")
-        trainer.fit(module, train_loader, val_loader)
+    with library_output(out / "logs" / "lightning.log"):
+        trainer = pl.Trainer(
+            max_epochs=settings.epochs + settings.finetune_epochs,
+            accelerator=accelerator,
+            devices=devices,
+            strategy=strategy,
+            num_nodes=num_nodes,
+            precision=precision,
+            logger=_loggers(out),
+            callbacks=[best, throughput],
+            deterministic="warn",
+            num_sanity_val_steps=0,
+            enable_checkpointing=False,
+            enable_progress_bar=progress,
+            enable_model_summary=progress,
+            log_every_n_steps=1,
+            default_root_dir=str(out),
+        )
+        _fit(trainer, module, train_loader, val_loader)
 
     constant = constant_predictor_metrics(label_mean, val_set.labels)
     result = TrainResult(
@@ -293,7 +317,7 @@ def evaluate(
 
     predictions, labels = [], []
     seconds = 0.0
-    with torch.inference_mode():
+    with library_output(), torch.inference_mode():
         for current, reference, label, _ in make_loader(dataset, batch_size, shuffle=False, seed=0):
             start = time.perf_counter()
             predictions.append(predict(current, reference).cpu())
