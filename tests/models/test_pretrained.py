@@ -109,8 +109,10 @@ def test_random_init_fallback_is_one_notice_and_is_recorded(
         create_encoder("single_resnet18", pretrained=True, allow_random_init=True)
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1, lines  # once per backbone, not once per encoder
-    assert lines[0].startswith("vsbench: no local ImageNet weights for backbone ResNet18")
-    assert lines[0].endswith("starting resnet18 from random init")
+    assert lines == [
+        "vsbench: no local ImageNet weights for backbone resnet18 (timm:resnet18.a1_in1k): "
+        "starting it from random init (fetch them with: vsbench weights fetch resnet18)"
+    ]
     assert model.provenance["weights"].startswith("random (no local weights")
     assert model.provenance["stem_frozen"] is False
     assert all(p.requires_grad for p in model.parameters())

@@ -22,7 +22,16 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 
 
 class WeightsNotFoundError(VsbenchError):
-    """``pretrained=True`` was asked for, but no local copy of the weights exists."""
+    """``pretrained=True`` was asked for, but no local copy of the weights exists.
+
+    ``backbone``: the registered name; ``source``: its ``weights_source``; ``fetchable``:
+    whether ``vsbench weights fetch`` can download them."""
+
+    def __init__(self, message: str, backbone: str = "", source: str = "", fetchable: bool = False):
+        super().__init__(message)
+        self.backbone = backbone
+        self.source = source
+        self.fetchable = fetchable
 
 
 class Backbone:
@@ -95,16 +104,20 @@ class Backbone:
 
                 found = fetch_weights(backbone_name(cls), cls).path
             if found is None:
+                fetchable = parse_weights_source(self.weights_source) is not None
                 fetch = (
                     f"fetch them with: vsbench weights fetch {backbone_name(cls)}, or "
-                    if parse_weights_source(self.weights_source) is not None
+                    if fetchable
                     else ""
                 )
                 raise WeightsNotFoundError(
                     f"no local ImageNet weights for backbone {cls.__name__} "
                     f"({self.weights_source}) in {', '.join(str(p) for p in weight_caches())}; "
                     f"{fetch}pass a weights file (pretrained=PATH, --pretrained PATH) or allow "
-                    "random init"
+                    "random init",
+                    backbone=backbone_name(cls),
+                    source=self.weights_source,
+                    fetchable=fetchable,
                 )
             self.weights = f"cache:{found}"
             return found

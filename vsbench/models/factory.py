@@ -48,7 +48,11 @@ def create_encoder(
         if not allow_random_init:
             raise
         fallback = str(exc)
-        notice(f"{exc}; starting {entry.backbone.name} from random init")
+        hint = f" (fetch them with: vsbench weights fetch {exc.backbone})" if exc.fetchable else ""
+        notice(
+            f"no local ImageNet weights for backbone {entry.backbone.name} ({exc.source}): "
+            f"starting it from random init{hint}"
+        )
         backbone = entry.backbone.obj()
         encoder = fusion.build(backbone, False)
     loaded = getattr(backbone, "weights", "random") != "random"
