@@ -176,12 +176,14 @@ def test_render_writes_beside_the_json_and_takes_the_latex_columns(board, tmp_pa
 @pytest.mark.parametrize("name", ["cnn_design", "switching"])
 def test_published_boards_render_again_from_their_json(name, tmp_path, capsys):
     """The published Markdown, CSV and HTML are what ``render`` makes from the published
-    JSON: nothing in them was typed; the JSON predates the LaTeX presentation fields, which
-    come from the suite spec, and says so."""
+    JSON: nothing in them was typed. A JSON that predates the LaTeX presentation fields gets
+    them from the suite spec, and render says so."""
     published = PUBLISHED / f"{name}.json"
+    predates = "latex_columns" not in json.loads(published.read_text())
     argv = ["leaderboard", "render", str(published), "--out", str(tmp_path)]
     assert main([*argv, "--formats", "md,csv,html,json"]) == 0
-    assert f"taken from the suite spec {name}.yaml" in capsys.readouterr().err
+    noted = f"taken from the suite spec {name}.yaml" in capsys.readouterr().err
+    assert noted == predates
     for fmt in ["md", "csv", "html"]:
         assert (tmp_path / f"{name}.{fmt}").read_text() == (PUBLISHED / f"{name}.{fmt}").read_text()
     again = json.loads((tmp_path / f"{name}.json").read_text())
