@@ -48,6 +48,7 @@ from vsbench.models.backbone import (
 )
 from vsbench.models.fusion import Fusion
 from vsbench.models.head import Head
+from vsbench.notices import notice
 from vsbench.profiles import Profile, TrainingSchedule, get_profile
 from vsbench.scenes import Randomization, Scene
 from vsbench.suites.executors import CellFunction, Executor
@@ -121,6 +122,7 @@ __all__ = [
     "load_part",
     "load_weights_file",
     "locked",
+    "notice",
     "vsbench_home",
     "weights_bytes",
     "widen_conv",

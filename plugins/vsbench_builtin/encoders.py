@@ -25,8 +25,36 @@ class SiameseEncoder(PairEncoder):
 
 class OursEncoder(PairEncoder):
     """Each image through the shared stem; the feature maps concatenated depth-wise before
-    one trunk."""
+    one trunk.
+
+    The reference's stem features do not depend on the current image, so
+    ``encode_reference`` returns them and ``forward_with_reference`` runs only the current
+    image's stem, then the trunk on both orders of the pair as one batch where asked.
+    """
 
     def forward(self, current: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
         first, second = self.stem(torch.cat([current, reference])).chunk(2)
+        return self.trunk(torch.cat([first, second], dim=1))
+
+    def encode_reference(self, reference: torch.Tensor) -> torch.Tensor | None:
+        return self.stem(reference)
+
+    def forward_with_reference(
+        self,
+        current: torch.Tensor,
+        reference: torch.Tensor | None,
+        encoded: torch.Tensor | None,
+        both_orders: bool = False,
+    ) -> torch.Tensor:
+        if encoded is None:
+            if reference is None:
+                raise ValueError("OursEncoder needs the reference images or their stem features")
+            first, second = self.stem(torch.cat([current, reference])).chunk(2)
+        else:
+            first, second = self.stem(current), encoded
+        if both_orders:
+            pairs = torch.cat(
+                [torch.cat([first, second], dim=1), torch.cat([second, first], dim=1)]
+            )
+            return self.trunk(pairs)
         return self.trunk(torch.cat([first, second], dim=1))

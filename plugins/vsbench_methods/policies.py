@@ -31,9 +31,12 @@ class SwitchPolicy(CnnPolicy):
         latch: bool,
         calibrate_bias: bool = False,
         symmetric: bool = False,
+        auxiliary: dict[str, Network] | None = None,
         **described: Any,
     ) -> None:
-        super().__init__(networks, calibrate_bias, symmetric, latch=latch, **described)
+        super().__init__(
+            networks, calibrate_bias, symmetric, auxiliary=auxiliary, latch=latch, **described
+        )
         self.decide = decide
         self.latch = latch
         self.switched = np.zeros(0, dtype=bool)

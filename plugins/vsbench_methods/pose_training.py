@@ -5,13 +5,10 @@ LSD + SSD joined into one dataset."""
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from vsbench.api import Profile, UsageError, content_key, datasets_dir
 from vsbench_methods.training_cache import shared_training
-
-if TYPE_CHECKING:
-    from vsbench_methods.networks import Network
 
 DEFAULT_ENCODER = "ours_resnet18"
 
@@ -107,9 +104,3 @@ def combined(lsd: Path, ssd: Path) -> Path:
 
     keys = [dataset_key(p) for p in (lsd, ssd)]
     return combine_datasets([lsd, ssd], datasets_dir() / f"combined-{content_key(keys)}")
-
-
-def load_networks(artifact: Path, names: list[str], precision: str) -> dict[str, Network]:
-    from vsbench_methods.networks import Network
-
-    return {name: Network(artifact / name, precision) for name in names}

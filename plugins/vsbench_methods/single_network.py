@@ -13,7 +13,6 @@ from vsbench.api import Method, Profile
 from vsbench_methods.pose_training import (
     DEFAULT_ENCODER,
     combined,
-    load_networks,
     require_data,
     train_pose,
     with_recipe,
@@ -52,15 +51,19 @@ class SingleNetworkMethod(Method):
         *,
         calibrate_bias: bool = True,
         symmetric: bool = True,
-        precision: str = "32-true",
+        precision: str = "auto",
+        fast: bool = True,
     ) -> SinglePolicy:
         """``calibrate_bias``: subtract the network's answer on (I*, I*) in each episode;
         ``symmetric``: average the estimate on (I, I*) with the inverse of that on (I*, I);
-        ``precision``: ``32-true`` or ``bf16-mixed`` inference."""
+        ``precision``: ``32-true``, ``bf16-mixed`` or ``auto`` (bf16 where the CPU has a native
+        bf16 path, else fp32); ``fast``: the optimized inference path (reference encoded once
+        an episode, both orders in one batch, bf16 weights); False runs full forwards."""
+        from vsbench_methods.networks import load_networks
         from vsbench_methods.policies import SinglePolicy
 
         self.read_artifact(artifact)
-        nets = load_networks(Path(artifact), [self.network], precision)
+        nets = load_networks(Path(artifact), [self.network], precision, fast)
         nets[self.network].require("pose", "pose regressor")
         return SinglePolicy(nets, calibrate_bias, symmetric)
 

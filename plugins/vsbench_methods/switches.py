@@ -15,7 +15,6 @@ from vsbench.api import MODE_SSD, Method, Observation, Profile, UsageError
 from vsbench_methods.pose_training import (
     DEFAULT_ENCODER,
     combined,
-    load_networks,
     require_data,
     train_lsd_then_ssd,
     with_recipe,
@@ -101,8 +100,10 @@ class VanillaSwitch(Method):
         latch: bool = True,
         calibrate_bias: bool = True,
         symmetric: bool = True,
-        precision: str = "32-true",
+        precision: str = "auto",
+        fast: bool = True,
     ) -> CnnPolicy:
+        from vsbench_methods.networks import load_networks
         from vsbench_methods.policies import SwitchPolicy
 
         contents = self.read_artifact(artifact)
@@ -112,7 +113,7 @@ class VanillaSwitch(Method):
             raise UsageError(
                 f"vanilla_switch threshold must be a positive number, got {threshold!r}"
             )
-        nets = load_networks(Path(artifact), ["lsd", "ssd"], precision)
+        nets = load_networks(Path(artifact), ["lsd", "ssd"], precision, fast)
         for net in nets.values():
             net.require("pose", "pose regressor")
 
@@ -185,23 +186,33 @@ class CnnSwitch(Method):
         latch: bool = False,
         calibrate_bias: bool = True,
         symmetric: bool = True,
-        precision: str = "32-true",
+        precision: str = "auto",
+        fast: bool = True,
     ) -> CnnPolicy:
+        from vsbench_methods.networks import load_networks
         from vsbench_methods.policies import SwitchPolicy
 
         self.read_artifact(artifact)
-        nets = load_networks(Path(artifact), ["lsd", "ssd", "classifier"], precision)
+        nets = load_networks(Path(artifact), ["lsd", "ssd", "classifier"], precision, fast)
         nets["lsd"].require("pose", "LSD regressor")
         nets["ssd"].require("pose", "SSD regressor")
         classifier = nets.pop("classifier")
         classifier.require("mode", "classifier")
 
         def decide(observation: Observation) -> np.ndarray:
-            logits = classifier.outputs(observation.current, observation.reference)["mode"]
+            logits = classifier.outputs(
+                observation.current, observation.reference, observation.episodes
+            )["mode"]
             return logits.argmax(axis=1) == MODE_SSD
 
         policy = SwitchPolicy(
-            nets, decide, bool(latch), calibrate_bias, symmetric, classifier=str(classifier.run)
+            nets,
+            decide,
+            bool(latch),
+            calibrate_bias,
+            symmetric,
+            auxiliary={"classifier": classifier},
+            classifier=str(classifier.run),
         )
         return policy
 
@@ -248,12 +259,14 @@ class ImplicitSwitch(Method):
         *,
         calibrate_bias: bool = True,
         symmetric: bool = True,
-        precision: str = "32-true",
+        precision: str = "auto",
+        fast: bool = True,
     ) -> CnnPolicy:
+        from vsbench_methods.networks import load_networks
         from vsbench_methods.policies import ImplicitPolicy
 
         self.read_artifact(artifact)
-        nets = load_networks(Path(artifact), ["joint"], precision)
+        nets = load_networks(Path(artifact), ["joint"], precision, fast)
         nets["joint"].require("pose", "pose head")
         nets["joint"].require("mode", "auxiliary domain head")
 

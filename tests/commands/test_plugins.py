@@ -33,7 +33,8 @@ def test_vanilla_switch_lists_its_policy_options_with_types_and_defaults(capsys)
         "latch": ("bool", "True"),
         "calibrate_bias": ("bool", "True"),
         "symmetric": ("bool", "True"),
-        "precision": ("str", "'32-true'"),
+        "precision": ("str", "'auto'"),
+        "fast": ("bool", "True"),
     }
     assert by_name(info["fit_settings"]) == {
         "ssd_from_lsd": ("bool", "True"),
@@ -72,7 +73,8 @@ def test_text_shows_datasets_fit_settings_and_policy_options(capsys) -> None:
         "  latch: bool = True",
         "  calibrate_bias: bool = True",
         "  symmetric: bool = True",
-        "  precision: str = '32-true'",
+        "  precision: str = 'auto'",
+        "  fast: bool = True",
     ]
 
 

@@ -41,6 +41,15 @@ def test_json_summary_and_files(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert (plots / "episode-000.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_workers_do_not_change_the_run(tmp_path: Path) -> None:
+    traces = []
+    for workers in ("1", "2"):
+        out = tmp_path / f"run-{workers}.json"
+        assert servo_main([*BASE, "--workers", workers, "--out", str(out)]) == 0
+        traces.append(json.loads(out.read_text())["episodes"])
+    assert traces[0] == traces[1]
+
+
 def test_text_summary(capsys: pytest.CaptureFixture[str]) -> None:
     assert servo_main([*BASE, "--scenario", "distal", "--gain", "2"]) == 0
     text = capsys.readouterr().out
@@ -66,6 +75,8 @@ def test_custom_ranges(capsys: pytest.CaptureFixture[str]) -> None:
         (["--scenario", "proximl"], "unknown offset preset 'proximl'; did you mean proximal?"),
         (["--option", "noise=0.1"], "method oracle has no option 'noise'"),
         (["--checkpoint", "/nonexistent/run"], "checkpoint /nonexistent/run does not exist"),
+        (["--workers", "0"], "--workers must be a positive integer, got '0'"),
+        (["--workers", "-3"], "--workers must be a positive integer, got '-3'"),
     ],
 )
 def test_bad_input_is_one_line_with_exit_code_2(

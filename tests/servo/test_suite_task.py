@@ -74,7 +74,7 @@ def test_bad_servo_cells_are_named() -> None:
     )
     assert problems(method="vanilla_switch", options={"treshold": 0.1}) == [
         "method vanilla_switch has no option 'treshold'; did you mean threshold? (allowed: "
-        "threshold, latch, calibrate_bias, symmetric, precision)"
+        "threshold, latch, calibrate_bias, symmetric, precision, fast)"
     ]
     assert problems(method="oracle", options={"noise_t": 0.01}) == []
     assert check_servo(CellSpec(id="x", task="servo", params={"method": "oracle"})) == []

@@ -58,6 +58,7 @@ def parse_options(pairs: list[str] | None) -> dict[str, Any]:
 def cmd_servo(args: argparse.Namespace) -> int:
     from vsbench.servo.control import ServoSettings
     from vsbench.servo.plots import plot_run
+    from vsbench.servo.render_pool import default_workers
     from vsbench.servo.runner import servo
 
     settings = ServoSettings(
@@ -71,6 +72,12 @@ def cmd_servo(args: argparse.Namespace) -> int:
         stop_at_convergence=args.stop_at_convergence,
     )
     name, ranges = scenario_from(args.scenario, args.range)
+    recorder = None
+    if args.video:
+        from vsbench.servo.video import FrameRecorder, check_writable
+
+        check_writable(args.video)  # before the episodes, not after them
+        recorder = FrameRecorder(args.video_limit)
     run = servo(
         scene=args.scene,
         method=args.method,
@@ -81,6 +88,8 @@ def cmd_servo(args: argparse.Namespace) -> int:
         size=args.size,
         seed=args.seed,
         options=parse_options(args.option),
+        workers=args.workers or default_workers(),
+        on_step=recorder,
     )
     if args.out:
         from vsbench.atomic import write_json_atomic
@@ -88,11 +97,23 @@ def cmd_servo(args: argparse.Namespace) -> int:
         write_json_atomic(Path(args.out), run.to_dict(traces=True))
     if args.plots:
         plot_run(run.episodes, args.plots, title=f"{args.method} {name}", limit=args.plot_limit)
+    if recorder is not None:
+        _write_videos(run, recorder, args.video, title=f"{args.method} {name}")
     if args.json:
         print(json.dumps(run.to_dict(traces=False), indent=2, default=str))
         return 0
     _print_summary(run, name)
     return 0
+
+
+def _write_videos(run: Any, recorder: Any, folder: str, title: str) -> None:
+    from vsbench.notices import notice
+    from vsbench.servo.video import write_videos
+
+    paths, format = write_videos(run.episodes, recorder, folder, title=title)
+    why = "" if format == "mp4" else " (no ffmpeg on the PATH for MP4)"
+    count = f"{len(paths)} episode video" + ("" if len(paths) == 1 else "s")
+    notice(f"wrote {count} to {folder} as {format.upper()}{why}")
 
 
 def _print_summary(run: Any, scenario: str) -> None:
@@ -158,10 +179,19 @@ def add_commands(subparsers: Any) -> None:
     )
     servo.add_argument("--seed", type=int, default=0, help="seed of offsets and scenes (0)")
     servo.add_argument(
+        "--workers",
+        type=_positive_int("--workers"),
+        help="render processes (default: the number of cores; 1 renders in this process)",
+    )
+    servo.add_argument(
         "--option", action="append", metavar="KEY=VALUE", help="a method option, e.g. noise_t=0.01"
     )
     servo.add_argument("--plots", metavar="DIR", help="write episode figures (PNG) here")
     servo.add_argument("--plot-limit", type=_positive_int("--plot-limit"), default=4)
+    servo.add_argument(
+        "--video", metavar="DIR", help="write episode videos here (MP4 with ffmpeg, else GIF)"
+    )
+    servo.add_argument("--video-limit", type=_positive_int("--video-limit"), default=4)
     servo.add_argument("--out", metavar="FILE", help="write the full run with traces (JSON)")
     servo.add_argument("--json", action="store_true", help="machine-readable output")
     servo.set_defaults(handler=cmd_servo)

@@ -40,6 +40,32 @@ class PairEncoder(nn.Module):
     def forward(self, current: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
         raise NotImplementedError(f"{type(self).__name__}.forward")
 
+    def encode_reference(self, reference: torch.Tensor) -> torch.Tensor | None:
+        """The features of the normalized ``reference`` images that ``forward_with_reference``
+        can reuse at every step of a servo episode, or None where the design has none (this
+        default: every step then runs the full ``forward``)."""
+        return None
+
+    def forward_with_reference(
+        self,
+        current: torch.Tensor,
+        reference: torch.Tensor | None,
+        encoded: torch.Tensor | None,
+        both_orders: bool = False,
+    ) -> torch.Tensor:
+        """``forward(current, reference)``, reusing ``encoded`` (from ``encode_reference``)
+        where it is not None; ``reference`` is needed only where ``encoded`` is None.
+
+        With ``both_orders`` the result holds ``2B`` rows: the pairs (current, reference)
+        followed by the swapped pairs (reference, current), computed as one batch. This default
+        runs the full ``forward``; designs whose reference features can be reused override it.
+        """
+        if reference is None:
+            raise ValueError(f"{type(self).__name__} needs the reference images themselves")
+        if both_orders:
+            return self(torch.cat([current, reference]), torch.cat([reference, current]))
+        return self(current, reference)
+
 
 class PairModel(nn.Module):
     """An encoder plus named heads, with the input normalization stored as buffers.
@@ -78,6 +104,35 @@ class PairModel(nn.Module):
 
     def forward(self, current: torch.Tensor, reference: torch.Tensor) -> dict[str, torch.Tensor]:
         features = self.features(current, reference)
+        return {name: head(features) for name, head in self.heads.items()}
+
+    def normalize_as_encoder(self, images: torch.Tensor) -> torch.Tensor:
+        """``normalize(images)`` in float32, cast to the dtype of the encoder's weights (bf16
+        where the encoder was converted, while the normalization buffers stay float32)."""
+        dtype = next(self.encoder.parameters()).dtype
+        return self.normalize(images).to(dtype)
+
+    def encode_reference(self, reference: torch.Tensor) -> torch.Tensor | None:
+        """The encoder's reusable features of float ``reference`` images in [0, 1] (see
+        ``PairEncoder.encode_reference``), or None where its design has none."""
+        return self.encoder.encode_reference(self.normalize_as_encoder(reference))
+
+    def forward_with_reference(
+        self,
+        current: torch.Tensor,
+        reference: torch.Tensor | None,
+        encoded: torch.Tensor | None,
+        both_orders: bool = False,
+    ) -> dict[str, torch.Tensor]:
+        """``forward(current, reference)`` reusing the reference's ``encoded`` features where
+        not None; with ``both_orders`` every output holds ``2B`` rows, the pairs followed by
+        the swapped pairs (see ``PairEncoder.forward_with_reference``)."""
+        features = self.encoder.forward_with_reference(
+            self.normalize_as_encoder(current),
+            None if reference is None else self.normalize_as_encoder(reference),
+            encoded,
+            both_orders,
+        )
         return {name: head(features) for name, head in self.heads.items()}
 
 

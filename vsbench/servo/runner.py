@@ -27,9 +27,12 @@ from vsbench.offsets import OffsetRanges, offset_pose, resolve_ranges, sample_of
 from vsbench.scenes import Scene
 from vsbench.servo.control import ServoSettings, control_step
 from vsbench.servo.metrics import Episode, photometric_error, summarize
+from vsbench.servo.render_pool import Renderer, make_renderer
 
 Scenario = str | OffsetRanges | Mapping[str, tuple[float, float]]
 Progress = Callable[[int, int], None]  # (step done, active episodes)
+# (step, active episodes, their current images): images[i] is episode active[i]'s.
+StepHook = Callable[[int, np.ndarray, np.ndarray], None]
 
 
 @dataclass
@@ -77,14 +80,6 @@ def start_offsets(scenario: Scenario, episodes: int, seed: int) -> np.ndarray:
     return sample_offsets(scenario, episodes, rng)
 
 
-def _render_each(scene: Scene, seeds: list[int], poses: np.ndarray) -> np.ndarray:
-    images = np.empty((len(poses), scene.size, scene.size, 3), dtype=np.uint8)
-    for i, (seed, pose) in enumerate(zip(seeds, poses, strict=True)):
-        scene.randomize(seed)
-        images[i] = scene.render(pose[None])[0]
-    return images
-
-
 def _errors(nominal: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     label = relative_pose_label(nominal, poses).astype(np.float64)
     return label, np.linalg.norm(label[:, :3], axis=1), np.linalg.norm(label[:, 3:], axis=1)
@@ -100,8 +95,16 @@ def run_episodes(
     seed: int = 0,
     method: str = "",
     progress: Progress | None = None,
+    on_step: StepHook | None = None,
+    workers: int = 1,
 ) -> ServoRun:
-    """Servo ``episodes`` episodes with ``policy`` in ``scene``; see the module docstring."""
+    """Servo ``episodes`` episodes with ``policy`` in ``scene``; see the module docstring.
+
+    ``on_step``, when given, gets every step's current images before the policy sees them.
+    ``workers`` > 1 renders in that many processes (at most one per episode), each with its
+    own copy of ``scene`` (built from its class, seed, randomization and size); the policy
+    runs here. The images, and so the run, are the same for every worker count.
+    """
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise UsageError(f"servo episodes must be a positive integer, got {episodes!r}")
     if policy.image_size is not None and policy.image_size != scene.size:
@@ -112,13 +115,45 @@ def run_episodes(
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise UsageError(f"servo seed must be a non-negative integer, got {seed!r}")
     ranges = resolve_ranges(scenario)
+    renderer = make_renderer(scene, workers, episodes)
+    try:
+        return _run(
+            scene,
+            renderer,
+            policy,
+            scenario,
+            ranges,
+            episodes,
+            settings,
+            seed,
+            method,
+            progress,
+            on_step,
+        )
+    finally:
+        renderer.close()
+
+
+def _run(
+    scene: Scene,
+    renderer: Renderer,
+    policy: Policy,
+    scenario: Scenario,
+    ranges: OffsetRanges,
+    episodes: int,
+    settings: ServoSettings,
+    seed: int,
+    method: str,
+    progress: Progress | None,
+    on_step: StepHook | None,
+) -> ServoRun:
     started = time.perf_counter()
     offsets = start_offsets(ranges, episodes, seed)
     seeds = [episode_scene_seed(seed, e) for e in range(episodes)]
     nominal = scene.nominal_pose()
     reference_poses = scene.reach(np.repeat(nominal[None], episodes, axis=0))
     poses = scene.reach(offset_pose(nominal, offsets))
-    references = _render_each(scene, seeds, reference_poses)
+    references = renderer.render(seeds, reference_poses)
 
     _, pe, re = _errors(nominal, poses)
     runs = [
@@ -130,7 +165,9 @@ def run_episodes(
     for step in range(settings.steps):
         if active.size == 0:
             break
-        current = _render_each(scene, [seeds[e] for e in active], poses[active])
+        current = renderer.render([seeds[e] for e in active], poses[active])
+        if on_step is not None:
+            on_step(step, active.copy(), current)
         if step == 0:
             for i, e in enumerate(active):
                 runs[e].images["start"] = current[i]
@@ -171,7 +208,7 @@ def run_episodes(
         if progress is not None:
             progress(step + 1, len(active))
 
-    finals = _render_each(scene, seeds, poses)
+    finals = renderer.render(seeds, poses)
     for e, run in enumerate(runs):
         run.images["reference"] = references[e]
         run.images["final"] = finals[e]
@@ -218,8 +255,11 @@ def servo(
     randomization: Any = None,
     options: Mapping[str, Any] | None = None,
     progress: Progress | None = None,
+    on_step: StepHook | None = None,
+    workers: int = 1,
 ) -> ServoRun:
-    """Load a method's policy, build the scene at the policy's image size, run the episodes.
+    """Load a method's policy, build the scene at the policy's image size, run the episodes
+    (rendering in ``workers`` processes when more than 1).
 
     ``size`` defaults to the size the policy was trained at (64 for a policy without one); a
     ``size`` that differs from it is refused.
@@ -233,5 +273,14 @@ def servo(
     scene_cls = plugins.get("scene", scene).obj
     with scene_cls(seed=seed, randomization=randomization, size=side) as world:
         return run_episodes(
-            world, policy, scenario, episodes, settings, seed=seed, method=method, progress=progress
+            world,
+            policy,
+            scenario,
+            episodes,
+            settings,
+            seed=seed,
+            method=method,
+            progress=progress,
+            on_step=on_step,
+            workers=workers,
         )

@@ -1,0 +1,152 @@
+"""Renderers for the servo runner: in this process, or a pool of render processes.
+
+A servo step renders one image per active episode, each after ``scene.randomize(seed)``; the
+images depend on (seed, pose) alone, so any process with its own copy of the scene renders the
+same bytes. ``RenderPool`` splits a step's episodes into contiguous slices, one per worker,
+and gathers the images in episode order; the policy runs in the parent.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import pickle
+from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
+
+import numpy as np
+
+from vsbench.errors import UsageError, VsbenchError
+from vsbench.scenes import Randomization, Scene
+
+
+def render_each(scene: Scene, seeds: list[int], poses: np.ndarray) -> np.ndarray:
+    """``(n, size, size, 3)`` uint8 images: pose ``i`` rendered after ``randomize(seeds[i])``."""
+    images = np.empty((len(poses), scene.size, scene.size, 3), dtype=np.uint8)
+    for i, (seed, pose) in enumerate(zip(seeds, poses, strict=True)):
+        scene.randomize(seed)
+        images[i] = scene.render(pose[None])[0]
+    return images
+
+
+class LocalRenderer:
+    """Renders with the given scene in this process."""
+
+    def __init__(self, scene: Scene) -> None:
+        self.scene = scene
+
+    def render(self, seeds: list[int], poses: np.ndarray) -> np.ndarray:
+        return render_each(self.scene, seeds, poses)
+
+    def close(self) -> None:
+        """Nothing to free: the scene belongs to the caller."""
+
+
+# --------------------------------------------------------------------------- worker side
+
+_worker_scene: dict[str, Scene] = {}
+
+
+def _init_render_worker(
+    scene_cls: type[Scene], seed: int, randomization: Randomization, size: int
+) -> None:
+    from vsbench.data.generate import _init_worker
+
+    # One thread per worker, Ctrl-C left to the parent, and gone with the parent.
+    _init_worker(None)
+    _worker_scene["scene"] = scene_cls(seed=seed, randomization=randomization, size=size)
+
+
+def _render_slice(seeds: list[int], poses: np.ndarray) -> np.ndarray:
+    return render_each(_worker_scene["scene"], seeds, poses)
+
+
+# --------------------------------------------------------------------------- parent side
+
+
+class RenderPool:
+    """``workers`` render processes, each with its own scene like ``scene``.
+
+    A worker's scene is built from ``type(scene)`` and the scene's seed, randomization and
+    size, so the class must be importable by its module and name (a registered scene is).
+    """
+
+    def __init__(self, scene: Scene, workers: int) -> None:
+        from vsbench.data.generate import MAIN_GUARD
+
+        if getattr(multiprocessing.current_process(), "_inheriting", False):
+            # A spawned worker is importing a script that servos at module level.
+            raise VsbenchError(
+                f"a script that servos with workers > 1 must do so under {MAIN_GUARD}"
+            )
+        try:
+            pickle.dumps(type(scene))
+        except Exception as error:
+            raise UsageError(
+                f"scene class {type(scene).__qualname__} cannot be sent to render workers "
+                f"({type(error).__name__}): define it at module level, or use one worker"
+            ) from error
+        self.workers = workers
+        self.size = scene.size
+        # spawn, not fork: a forked child would inherit the parent's GL and thread state.
+        # An executor, not multiprocessing.Pool: the executor reports a worker that dies.
+        self._executor = ProcessPoolExecutor(
+            workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=_init_render_worker,
+            initargs=(type(scene), scene.seed, scene.randomization, scene.size),
+        )
+
+    def render(self, seeds: list[int], poses: np.ndarray) -> np.ndarray:
+        """Like ``render_each``, one contiguous slice of the episodes per worker."""
+        images = np.empty((len(poses), self.size, self.size, 3), dtype=np.uint8)
+        bounds = np.linspace(0, len(poses), min(self.workers, len(poses)) + 1).astype(int)
+        jobs: list[tuple[int, int, Future[np.ndarray]]] = []
+        try:
+            for start, stop in zip(bounds[:-1], bounds[1:], strict=True):
+                future = self._executor.submit(
+                    _render_slice, list(seeds[start:stop]), np.asarray(poses[start:stop])
+                )
+                jobs.append((start, stop, future))
+            for start, stop, future in jobs:
+                images[start:stop] = future.result()
+        except BrokenProcessPool as error:
+            from vsbench.data.generate import MAIN_GUARD
+
+            raise VsbenchError(
+                "a render worker died (killed, out of memory, crashed building its scene or "
+                f"rendering, or started by a script without {MAIN_GUARD})"
+            ) from error
+        except VsbenchError:
+            raise
+        except Exception as error:
+            message = " ".join(str(error).split())
+            raise VsbenchError(
+                f"a render worker failed: {type(error).__name__}: {message}"
+            ) from error
+        return images
+
+    def close(self) -> None:
+        """Stop the workers (after the renders they are running)."""
+        self._executor.shutdown(wait=True, cancel_futures=True)
+
+
+Renderer = LocalRenderer | RenderPool
+
+
+def make_renderer(scene: Scene, workers: int, episodes: int) -> Renderer:
+    """A ``LocalRenderer`` for one worker, else a pool of ``workers`` processes (no more than
+    ``episodes``: a step never has more slices to render)."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise UsageError(f"servo workers must be a positive integer, got {workers!r}")
+    workers = min(workers, episodes)
+    return LocalRenderer(scene) if workers == 1 else RenderPool(scene, workers)
+
+
+def default_workers() -> int:
+    """The number of cores this process may run on."""
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
