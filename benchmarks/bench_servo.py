@@ -195,6 +195,12 @@ def main() -> None:
         "--methods", default=",".join(METHODS), help=f"comma-separated (default {METHODS})"
     )
     parser.add_argument("--artifact", type=Path, help="a trained artifact (its method uses it)")
+    parser.add_argument(
+        "--precision",
+        default="auto",
+        choices=["auto", "32-true", "bf16-mixed"],
+        help="the optimized path's precision (default auto: bf16 where the CPU has it)",
+    )
     args = parser.parse_args()
 
     import torch
@@ -226,7 +232,7 @@ def main() -> None:
                 artifact, weights = fresh_artifact(method, Path(temp) / method, args.size), "fresh"
             policies = {
                 "naive": method_object(method).policy(artifact, fast=False, precision="32-true"),
-                "optimized": method_object(method).policy(artifact),
+                "optimized": method_object(method).policy(artifact, precision=args.precision),
             }
             for label, policy in policies.items():
                 servo_loop(scene, policy, 1, min(3, args.steps))  # warm-up, not timed
