@@ -26,11 +26,16 @@ class PluginError(VsbenchError):
     """A plugin that failed to import or to register its objects."""
 
 
-def unknown_choice(what: str, value: str, allowed: list[str]) -> UsageError:
-    """The one-line error for a value that is not one of ``allowed``, with the closest one:
-    ``unknown profile 'quik'; did you mean quick? (allowed: smoke, quick, paper)``."""
+def did_you_mean(value: str, allowed: list[str]) -> str:
+    """``"; did you mean X?"`` with the closest of ``allowed`` to ``value``, or ``""``."""
     import difflib
 
     close = difflib.get_close_matches(value, allowed, n=1)
-    hint = f"; did you mean {close[0]}?" if close else ""
+    return f"; did you mean {close[0]}?" if close else ""
+
+
+def unknown_choice(what: str, value: str, allowed: list[str]) -> UsageError:
+    """The one-line error for a value that is not one of ``allowed``, with the closest one:
+    ``unknown profile 'quik'; did you mean quick? (allowed: smoke, quick, paper)``."""
+    hint = did_you_mean(value, allowed)
     return UsageError(f"unknown {what} '{value}'{hint} (allowed: {', '.join(allowed)})")

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from vsbench.errors import UsageError
+from vsbench.errors import UsageError, did_you_mean
 
 if TYPE_CHECKING:
     import numpy as np
@@ -165,12 +165,8 @@ def check_policy_options(method: type[Method], options: dict[str, Any]) -> None:
         return
     unknown = [name for name in options if name not in allowed]
     if unknown:
-        import difflib
-
-        close = difflib.get_close_matches(unknown[0], allowed, n=1)
-        hint = f"; did you mean {close[0]}?" if close else ""
         raise UsageError(
-            f"method {method.name} has no option '{unknown[0]}'{hint} "
+            f"method {method.name} has no option '{unknown[0]}'{did_you_mean(unknown[0], allowed)} "
             f"(allowed: {', '.join(allowed) or 'none'})"
         )
 

@@ -10,7 +10,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
-from vsbench.errors import PluginError, UnknownNameError, UsageError
+from vsbench.errors import PluginError, UnknownNameError, UsageError, did_you_mean
 
 T = TypeVar("T")
 NAME_PATTERN = re.compile(r"^[a-z][a-z0-9_]*$")
@@ -157,7 +157,6 @@ class EncoderView:
 def check_kind(kind: str, kinds: list[str]) -> str:
     """``kind`` if it is one of ``kinds``, else a one-line error listing them."""
     if kind not in kinds:
-        close = difflib.get_close_matches(kind.rstrip("s"), kinds, n=1)
-        hint = f"; did you mean {close[0]}?" if close else ""
+        hint = did_you_mean(kind.rstrip("s"), kinds)
         raise UsageError(f"unknown kind '{kind}'{hint} (allowed: {', '.join(kinds)})")
     return kind

@@ -7,12 +7,11 @@ listing plugins stays fast.
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields, replace
 from typing import TYPE_CHECKING, Any
 
-from vsbench.errors import UsageError
+from vsbench.errors import UsageError, did_you_mean
 
 if TYPE_CHECKING:
     import numpy as np
@@ -101,8 +100,7 @@ class Randomization:
 def _unknown_factor(token: str) -> UsageError:
     allowed = [*Randomization.SWITCHES, "fovy_jitter"]
     words = ["all", "none", *allowed, *(f"no_{a}" for a in allowed)]
-    close = difflib.get_close_matches(token, words, n=1)
-    hint = f"; did you mean {close[0]}?" if close else ""
+    hint = did_you_mean(token, words)
     return UsageError(
         f"unknown randomization factor '{token}'{hint} (allowed: all, none, "
         f"{', '.join(Randomization.SWITCHES)}, fovy_jitter=DEGREES, each also as no_<factor>)"

@@ -5,20 +5,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from vsbench.commands.arguments import positive_int
 from vsbench.errors import UsageError, VsbenchError
-
-
-def _positive_int(flag: str):  # type: ignore[no-untyped-def]
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            value = 0
-        if value <= 0 or str(value) != text.strip().lstrip("+"):
-            raise argparse.ArgumentTypeError(f"{flag} must be a positive integer, got '{text}'")
-        return value
-
-    return parse
 
 
 def _seed(text: str) -> int:
@@ -104,13 +92,13 @@ def add_commands(subparsers: Any) -> None:
         metavar="AXIS=MIN:MAX",
         help="override one offset limit, e.g. tz=-0.1:0.1 (axes tx ty tz rx ry rz; repeatable)",
     )
-    generate.add_argument("--n", type=_positive_int("--n"), required=True, help="pairs")
+    generate.add_argument("--n", type=positive_int("--n"), required=True, help="pairs")
     generate.add_argument(
-        "--size", type=_positive_int("--size"), default=64, help="image side in pixels (64)"
+        "--size", type=positive_int("--size"), default=64, help="image side in pixels (64)"
     )
     generate.add_argument("--seed", type=_seed, default=0, help="random seed (0)")
     generate.add_argument(
-        "--workers", type=_positive_int("--workers"), default=1, help="processes (1)"
+        "--workers", type=positive_int("--workers"), default=1, help="processes (1)"
     )
     generate.add_argument(
         "--randomization",
@@ -121,7 +109,7 @@ def add_commands(subparsers: Any) -> None:
     )
     generate.add_argument("--domain", choices=["lsd", "ssd"], help="domain label stored")
     generate.add_argument(
-        "--shard-size", type=_positive_int("--shard-size"), default=250, help="pairs per shard"
+        "--shard-size", type=positive_int("--shard-size"), default=250, help="pairs per shard"
     )
     generate.add_argument("--out", help="dataset directory (default: in the cache)")
     generate.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -134,7 +122,7 @@ def add_commands(subparsers: Any) -> None:
     show = commands.add_parser("show", help="write a PNG grid of pairs with their labels")
     show.add_argument("dir")
     show.add_argument("--out", required=True, help="PNG file to write")
-    show.add_argument("--n", type=_positive_int("--n"), default=8, help="pairs to draw (8)")
+    show.add_argument("--n", type=positive_int("--n"), default=8, help="pairs to draw (8)")
     show.add_argument("--seed", type=_seed, default=0, help="which pairs (0)")
     show.set_defaults(handler=cmd_show)
 

@@ -9,20 +9,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from vsbench.commands.arguments import positive_int
 from vsbench.errors import UsageError
-
-
-def _positive_int(flag: str):  # type: ignore[no-untyped-def]
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            value = 0
-        if value <= 0:
-            raise argparse.ArgumentTypeError(f"{flag} must be a positive integer, got '{text}'")
-        return value
-
-    return parse
 
 
 def scenario_from(text: str, overrides: list[str] | None) -> Any:
@@ -161,9 +149,9 @@ def add_commands(subparsers: Any) -> None:
     servo.add_argument(
         "--range", action="append", metavar="AXIS=MIN:MAX", help="override one scenario limit"
     )
-    servo.add_argument("--episodes", type=_positive_int("--episodes"), default=100)
-    servo.add_argument("--steps", type=_positive_int("--steps"), default=200)
-    servo.add_argument("--size", type=_positive_int("--size"), help="image side (the method's)")
+    servo.add_argument("--episodes", type=positive_int("--episodes"), default=100)
+    servo.add_argument("--steps", type=positive_int("--steps"), default=200)
+    servo.add_argument("--size", type=positive_int("--size"), help="image side (the method's)")
     servo.add_argument("--gain", type=float, default=1.0, help="λ in 1/s (default 1)")
     servo.add_argument("--dt", type=float, default=0.1, help="time step in s (default 0.1)")
     servo.add_argument("--max-linear", type=float, help="cap on ‖v‖ in m/s")
@@ -180,18 +168,18 @@ def add_commands(subparsers: Any) -> None:
     servo.add_argument("--seed", type=int, default=0, help="seed of offsets and scenes (0)")
     servo.add_argument(
         "--workers",
-        type=_positive_int("--workers"),
+        type=positive_int("--workers"),
         help="render processes (default: the number of cores; 1 renders in this process)",
     )
     servo.add_argument(
         "--option", action="append", metavar="KEY=VALUE", help="a method option, e.g. noise_t=0.01"
     )
     servo.add_argument("--plots", metavar="DIR", help="write episode figures (PNG) here")
-    servo.add_argument("--plot-limit", type=_positive_int("--plot-limit"), default=4)
+    servo.add_argument("--plot-limit", type=positive_int("--plot-limit"), default=4)
     servo.add_argument(
         "--video", metavar="DIR", help="write episode videos here (MP4 with ffmpeg, else GIF)"
     )
-    servo.add_argument("--video-limit", type=_positive_int("--video-limit"), default=4)
+    servo.add_argument("--video-limit", type=positive_int("--video-limit"), default=4)
     servo.add_argument("--out", metavar="FILE", help="write the full run with traces (JSON)")
     servo.add_argument("--json", action="store_true", help="machine-readable output")
     servo.set_defaults(handler=cmd_servo)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import difflib
 import itertools
 import types
 import typing
@@ -12,7 +11,7 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from vsbench.errors import UsageError
+from vsbench.errors import UsageError, did_you_mean
 
 
 class Strict(BaseModel):
@@ -202,8 +201,7 @@ def resolve_include(including: Path, include: object) -> Path:
     known = suite_files()
     if name in known:
         return known[name][0]
-    close = difflib.get_close_matches(name, sorted(known), n=1)
-    hint = f"; did you mean {close[0]}?" if close else ""
+    hint = did_you_mean(name, sorted(known))
     raise UsageError(
         f"{including}: include {include!r}: {tried} and no registered suite {name!r}{hint} "
         "(list them with: vsbench suite list)"
@@ -271,8 +269,7 @@ def _unknown_field(path: Path, loc: tuple[int | str, ...]) -> str:
     allowed = list(model.model_fields) if model is not None else []
     if model is SuiteSpec:
         allowed.insert(0, INCLUDE_KEY)
-    close = difflib.get_close_matches(field, allowed, n=1)
-    hint = f"; did you mean {close[0]}?" if close else ""
+    hint = did_you_mean(field, allowed)
     listing = f" (allowed: {', '.join(allowed)})" if allowed else ""
     return f"{path}: unknown field {field!r}{where}{hint}{listing}"
 
