@@ -8,7 +8,18 @@ from vsbench.api import PairEncoder
 
 
 class SingleEncoder(PairEncoder):
-    """Both images stacked as 6 channels into one network."""
+    """Both images stacked as 6 channels into one network.
+
+    Its first conv stays trainable when the rest of the stem is frozen: pretrained weights
+    start it as [W/2, W/2], which sees only I + I*, so frozen it would make the encoder blind
+    to the order of the pair, f(I, I*) = f(I*, I).
+    """
+
+    def freeze_stem(self) -> None:
+        super().freeze_stem()
+        first = next(m for m in self.stem.modules() if isinstance(m, torch.nn.Conv2d))
+        for parameter in first.parameters():
+            parameter.requires_grad_(True)
 
     def forward(self, current: torch.Tensor, reference: torch.Tensor) -> torch.Tensor:
         return self.trunk(self.stem(torch.cat([current, reference], dim=1)))

@@ -170,3 +170,30 @@ def test_weights_source_alone_tells_the_lookup_where_to_look(empty_caches: Path)
     assert FromTimm.find_local_weights() == snapshot / "model.safetensors"
     assert FromUrl.find_local_weights() == hub / "tiny-[1].pth"
     assert Labelled.find_local_weights() is None
+
+
+def test_pretrained_single_encoder_learns_the_order_of_the_pair(tmp_path: Path) -> None:
+    # [W/2, W/2] sees only I + I*: frozen, no training could tell (I, I*) from (I*, I).
+    path, _ = random_resnet18_file(tmp_path)
+    single = create_encoder("single_resnet18", pretrained=path)
+    first = single.stem.conv1
+    assert first.weight.requires_grad
+    others = [p for name, p in single.stem.named_parameters() if not name.startswith("conv1.")]
+    assert others and not any(p.requires_grad for p in others)
+
+    torch.manual_seed(0)
+    current, reference = torch.rand(4, 3, 32, 32), torch.rand(4, 3, 32, 32)
+    single.eval()
+    with torch.no_grad():
+        before = single(current, reference) - single(reference, current)
+    assert before.abs().max() < 1e-5  # symmetric as initialised
+
+    optimizer = torch.optim.SGD([p for p in single.parameters() if p.requires_grad], lr=0.1)
+    single.train()
+    loss = (single(current, reference) - 1.0).square().mean()
+    loss.backward()
+    optimizer.step()
+    single.eval()
+    with torch.no_grad():
+        after = single(current, reference) - single(reference, current)
+    assert after.abs().max() > 1e-3
