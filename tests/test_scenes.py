@@ -33,3 +33,13 @@ def test_unknown_randomization_factor_is_a_usage_error(spec: object) -> None:
     with pytest.raises(UsageError, match="unknown randomization factor") as info:
         Randomization.parse(spec)  # type: ignore[arg-type]
     assert "allowed: all, none, texture, distractors, lighting" in str(info.value)
+
+
+def test_goal_and_noise_are_factors_that_all_and_none_switch() -> None:
+    fixed_goal = Randomization.parse("no_goal")
+    assert not fixed_goal.goal and fixed_goal.noise and fixed_goal.texture
+    nothing = Randomization.none()
+    assert not any([nothing.goal, nothing.noise, nothing.texture, nothing.lighting])
+    assert Randomization.parse("none,noise") == Randomization(**{**vars(nothing), "noise": True})
+    everything = Randomization.parse("none,all")
+    assert everything.goal and everything.noise and not everything.shadows

@@ -49,6 +49,7 @@ from vsbench.models.backbone import (
 from vsbench.models.fusion import Fusion
 from vsbench.models.head import Head
 from vsbench.notices import notice
+from vsbench.offsets import offset_pose
 from vsbench.profiles import Profile, TrainingSchedule, get_profile
 from vsbench.scenes import Randomization, Scene
 from vsbench.suites.executors import CellFunction, Executor
@@ -123,6 +124,7 @@ __all__ = [
     "load_weights_file",
     "locked",
     "notice",
+    "offset_pose",
     "vsbench_home",
     "weights_bytes",
     "widen_conv",

@@ -26,23 +26,30 @@ class Randomization:
 
     ``texture``: textures and colours of table, floor and objects. ``distractors``: which
     distractor objects stand on the table and where. ``lighting``: number, position, colour and
-    intensity of lights. ``fovy_jitter``: the camera's vertical field of view varies by up to
-    this many degrees either way (0 = fixed). ``shadows``: render shadows (about 3× slower).
-    A factor that is off keeps one fixed, seed-independent setting.
+    intensity of lights. ``goal``: the reference camera pose (around the scene's nominal one)
+    and the target object's pose on the table; off, both are the scene's fixed ones, as in the
+    paper. ``noise``: sensor noise and blur of every image. ``fovy_jitter``: the camera's
+    vertical field of view varies by up to this many degrees either way (0 = fixed).
+    ``shadows``: render shadows (about 3× slower). A factor that is off keeps one fixed,
+    seed-independent setting.
     """
 
     texture: bool = True
     distractors: bool = True
     lighting: bool = True
+    goal: bool = True
+    noise: bool = True
     fovy_jitter: float = 0.0
     shadows: bool = False
 
-    SWITCHES = ("texture", "distractors", "lighting", "shadows")
+    SWITCHES = ("texture", "distractors", "lighting", "goal", "noise", "shadows")
+    # What ``all`` turns on and ``none`` off (shadows are a cost, not a factor of appearance).
+    FACTORS = ("texture", "distractors", "lighting", "goal", "noise")
 
     @classmethod
     def none(cls) -> Randomization:
         """Everything fixed: the scene looks the same for every seed."""
-        return cls(texture=False, distractors=False, lighting=False)
+        return cls(**dict.fromkeys(cls.FACTORS, False))
 
     @classmethod
     def parse(cls, spec: str | Mapping[str, Any] | Randomization | None) -> Randomization:
@@ -81,9 +88,9 @@ class Randomization:
 
     def _apply(self, token: str) -> Randomization:
         if token == "all":
-            return replace(self, texture=True, distractors=True, lighting=True)
+            return replace(self, **dict.fromkeys(self.FACTORS, True))
         if token == "none":
-            return replace(self, texture=False, distractors=False, lighting=False, fovy_jitter=0.0)
+            return replace(self, **dict.fromkeys(self.FACTORS, False), fovy_jitter=0.0)
         if token.startswith("fovy_jitter="):
             return replace(self, fovy_jitter=_fovy_jitter(token.split("=", 1)[1]))
         name, on = (token[3:], False) if token.startswith("no_") else (token, True)
@@ -162,8 +169,14 @@ class Scene:
         raise NotImplementedError(f"{type(self).__name__}.intrinsics")
 
     def nominal_pose(self) -> np.ndarray:
-        """The reference camera pose ``T_world_camera*`` that offsets are taken from."""
+        """The scene's nominal reference camera pose ``T_world_camera*``."""
         raise NotImplementedError(f"{type(self).__name__}.nominal_pose")
+
+    def reference_pose(self) -> np.ndarray:
+        """The reference camera pose ``T_world_camera*`` of the current randomization, which
+        offsets are taken from. This default: the nominal pose (a scene whose goal never
+        moves); a scene with a ``goal`` factor draws it in ``randomize``."""
+        return self.nominal_pose()
 
     def randomize(self, seed: int) -> None:
         """Draw the domain randomization of the next renders from ``seed`` alone."""

@@ -34,6 +34,23 @@ BRICK_CLEARANCE = 0.22  # distractor centres stay this far from the brick centre
 CAMERA_HEIGHT = 1.0
 CAMERA_FOVY = 90.0
 
+# The goal factor: the reference camera's offset from the nominal pose (in its own frame,
+# OpenCV axes), and the brick's shift and yaw on the table. Within these limits the brick
+# stays in view of the current camera at LSD offsets (every corner at sampled offsets; at the
+# range's own corners, where all six components sit at their limits at once, the centre).
+GOAL_CAMERA_RANGES = (
+    *((-0.05, 0.05),) * 3,  # tx ty tz (m)
+    *((-0.05, 0.05),) * 2,  # rx ry (rad): tilt
+    (-0.30, 0.30),  # rz (rad)
+)
+GOAL_BRICK_SHIFT = 0.05  # metres along x and y
+GOAL_BRICK_YAW = 1.5707963267948966  # the brick looks the same turned by π: ±π/2 covers it
+# The noise factor: per image, Gaussian sensor noise with a standard deviation up to
+# NOISE_MAX_SIGMA (in [0, 1] intensity units) after a Gaussian blur of up to BLUR_MAX_SIGMA
+# pixels at 64² (scaled with the image size).
+NOISE_MAX_SIGMA = 0.02
+BLUR_MAX_SIGMA = 0.8
+
 # MuJoCo cameras look along −z with y up; OpenCV cameras look along +z with y down: the
 # orientation of a MuJoCo camera is the OpenCV one times diag(1, −1, −1).
 OPENCV_TO_MUJOCO = ((1.0, 0.0, 0.0), (0.0, -1.0, 0.0), (0.0, 0.0, -1.0))
@@ -230,9 +247,13 @@ def build_mjcf(size: int) -> str:
                 f'pos="{x} {y} {-TABLE_THICKNESS - leg_half}" material="table"/>'
             )
     bx, by, bz = (s / 2 for s in BRICK_SIZE)
-    lines.append(
-        f'    <geom name="brick" type="box" size="{bx} {by} {bz}" pos="0 0 {bz}" material="brick"/>'
-    )
+    # A mocap body, so that the goal factor can move it without recompiling.
+    lines += [
+        '    <body name="brick" mocap="true" pos="0 0 0">',
+        f'      <geom name="brick" type="box" size="{bx} {by} {bz}" pos="0 0 {bz}" '
+        'material="brick"/>',
+        "    </body>",
+    ]
     for slot, distractor in enumerate(DISTRACTORS):
         lines.append(
             f'    <body name="distractor{slot}" mocap="true" pos="{_fmt(_hidden_position(slot))}">'
@@ -282,10 +303,26 @@ def _random_colour(rng: np.random.Generator) -> np.ndarray:
     return np.array(colorsys.hsv_to_rgb(h, s, v))
 
 
-class TabletopScene(Scene):
-    """Free-flying camera above a brick on a table among distractors (MuJoCo, randomized)."""
+def _gaussian_blur(image: np.ndarray, sigma: float) -> np.ndarray:
+    """``(H, W, C)`` float image blurred by a separable Gaussian, edges repeated."""
+    import numpy as np
 
-    version = "1"
+    radius = max(1, int(np.ceil(2.5 * sigma)))
+    taps = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
+    taps /= taps.sum()
+    padded = np.pad(image, ((radius, radius), (radius, radius), (0, 0)), mode="edge")
+    h, w = image.shape[:2]
+    rows = sum(t * padded[k : k + h] for k, t in enumerate(taps))
+    return sum(t * rows[:, k : k + w] for k, t in enumerate(taps))
+
+
+class TabletopScene(Scene):
+    """Free-flying camera above a brick on a table among distractors (MuJoCo, randomized).
+
+    Version 2: the goal (reference camera and brick pose) and the noise factors.
+    """
+
+    version = "2"
 
     def __init__(
         self,
@@ -298,6 +335,7 @@ class TabletopScene(Scene):
         super().__init__(seed=seed, randomization=randomization, size=size)
         os.environ.setdefault("MUJOCO_GL", "egl")
         import mujoco
+        import numpy as np
 
         self._mujoco = mujoco
         self.camera_height = float(camera_height)
@@ -320,7 +358,13 @@ class TabletopScene(Scene):
             int(m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"distractor{i}")])
             for i in range(len(DISTRACTORS))
         ]
+        brick_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "brick")
+        self._brick_mocap = int(m.body_mocapid[brick_body])
         self.current_fovy = self.fovy
+        self.goal_offset = np.zeros(6)
+        self.brick_pose = (0.0, 0.0, 0.0)  # x, y (m), yaw (rad) on the table
+        self.noise_seed: int | None = None
+        self.noise_sigma, self.blur_sigma = 0.0, 0.0
         self.randomize(seed)
 
     # ----------------------------------------------------------------- camera
@@ -340,13 +384,22 @@ class TabletopScene(Scene):
         pose[:3, 3] = (0.0, 0.0, BRICK_SIZE[2] / 2 + self.camera_height)
         return pose
 
+    def reference_pose(self) -> np.ndarray:
+        """The nominal pose moved by this randomization's goal offset (none with ``no_goal``)."""
+        from vsbench.api import offset_pose
+
+        return offset_pose(self.nominal_pose(), self.goal_offset[None])[0]
+
     def target_corners(self) -> np.ndarray:
-        """The brick's 8 corners in world coordinates, ``(8, 3)``."""
+        """The brick's 8 corners in world coordinates, ``(8, 3)``, where it lies now."""
         import numpy as np
 
         half = np.asarray(BRICK_SIZE) / 2
         signs = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
-        return signs * half + np.array([0.0, 0.0, half[2]])
+        x, y, yaw = self.brick_pose
+        c, s = np.cos(yaw), np.sin(yaw)
+        turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        return (signs * half) @ turn.T + np.array([x, y, half[2]])
 
     # ----------------------------------------------------------------- randomization
 
@@ -354,16 +407,60 @@ class TabletopScene(Scene):
         # One stream per factor, so switching a factor off leaves the others' draws unchanged.
         import numpy as np
 
-        streams = np.random.SeedSequence([int(seed)]).spawn(4)
-        texture, distractors, lighting, fovy = (np.random.default_rng(s) for s in streams)
+        streams = np.random.SeedSequence([int(seed)]).spawn(6)
+        texture, distractors, lighting, fovy, goal, noise = (
+            np.random.default_rng(s) for s in streams
+        )
         r = self.randomization
+        self._set_goal(goal if r.goal else None)
         self._set_appearance(texture if r.texture else None)
         self._set_distractors(distractors if r.distractors else None)
         self._set_lights(lighting if r.lighting else None)
+        self._set_noise(noise if r.noise else None)
         jitter = r.fovy_jitter * (2 * fovy.random() - 1) if r.fovy_jitter else 0.0
         self.current_fovy = self.fovy + jitter
         self.model.cam_fovy[self._camera] = self.current_fovy
         self._mujoco.mj_kinematics(self.model, self.data)
+
+    def _set_goal(self, rng: np.random.Generator | None) -> None:
+        import numpy as np
+
+        if rng is None:
+            self.goal_offset = np.zeros(6)
+            self.brick_pose = (0.0, 0.0, 0.0)
+        else:
+            low, high = np.array(GOAL_CAMERA_RANGES).T
+            self.goal_offset = rng.uniform(low, high)
+            x, y = rng.uniform(-GOAL_BRICK_SHIFT, GOAL_BRICK_SHIFT, 2)
+            self.brick_pose = (float(x), float(y), float(rng.uniform(-1, 1) * GOAL_BRICK_YAW))
+        x, y, yaw = self.brick_pose
+        self.data.mocap_pos[self._brick_mocap] = (x, y, 0.0)
+        self.data.mocap_quat[self._brick_mocap] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+
+    def _set_noise(self, rng: np.random.Generator | None) -> None:
+        if rng is None:
+            self.noise_seed, self.noise_sigma, self.blur_sigma = None, 0.0, 0.0
+            return
+        self.noise_seed = int(rng.integers(2**63))
+        self.noise_sigma = float(rng.uniform(0.0, NOISE_MAX_SIGMA))
+        self.blur_sigma = float(rng.uniform(0.0, BLUR_MAX_SIGMA) * self.size / 64)
+
+    def _degrade(self, image: np.ndarray, pose: np.ndarray) -> np.ndarray:
+        """Blur and sensor noise; the noise is drawn from the randomization's noise seed and
+        the pose alone, so a pose renders the same bytes in any process."""
+        import hashlib
+
+        import numpy as np
+
+        if self.noise_seed is None:
+            return image
+        pixels = image.astype(np.float32)
+        if self.blur_sigma > 0.05:
+            pixels = _gaussian_blur(pixels, self.blur_sigma)
+        digest = hashlib.blake2b(np.ascontiguousarray(pose).tobytes(), digest_size=8).digest()
+        rng = np.random.default_rng([self.noise_seed, int.from_bytes(digest, "little")])
+        pixels += rng.normal(0.0, 255.0 * self.noise_sigma, pixels.shape).astype(np.float32)
+        return np.clip(np.rint(pixels), 0, 255).astype(np.uint8)
 
     def _set_appearance(self, rng: np.random.Generator | None) -> None:
         m = self.model
@@ -500,7 +597,7 @@ class TabletopScene(Scene):
         for i, pose in enumerate(poses):
             self._place_camera(pose)
             renderer.update_scene(self.data, camera=self._camera)
-            images[i] = renderer.render()
+            images[i] = self._degrade(renderer.render(), pose)
         return images
 
     def render_target_mask(self, poses: np.ndarray) -> np.ndarray:

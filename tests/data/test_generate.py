@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from vsbench_mujoco.tabletop import GOAL_CAMERA_RANGES
 
 from vsbench.data import format as fmt
 from vsbench.data import generate as gen
@@ -61,7 +62,12 @@ def test_labels_are_the_relative_pose_of_the_stored_poses(datasets: dict[str, Pa
         arrays = _arrays(folder, shard)
         current, reference = arrays["poses"][:, 0], arrays["poses"][:, 1]
         np.testing.assert_array_equal(arrays["labels"], relative_pose_label(reference, current))
-        np.testing.assert_array_equal(reference, np.broadcast_to(nominal, reference.shape))
+        # The goal varies: each pair's reference camera is its own, within the scene's goal
+        # limits around the nominal pose.
+        goal = relative_pose_label(np.broadcast_to(nominal, reference.shape), reference)
+        limits = np.array(GOAL_CAMERA_RANGES)
+        assert np.all((goal >= limits[:, 0] - 1e-9) & (goal <= limits[:, 1] + 1e-9))
+        assert len({tuple(g.round(6)) for g in goal}) == len(goal)
         # Both images of a pair share the scene but not the view.
         assert all(not np.array_equal(i[0], i[1]) for i in arrays["images"])
 

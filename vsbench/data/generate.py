@@ -7,8 +7,9 @@ that renders it, so the same seed gives the same bytes whatever the worker count
 - scene randomization of pair i: ``scene.randomize(SeedSequence([seed, 1, i]).generate_state(1)[0])``.
 
 Both images of a pair share that randomization. The reference image is rendered at the scene's
-nominal pose, the current one at the nominal pose moved by the pair's offset (in the reference
-camera's frame, so a label equals its offset).
+reference pose of that randomization (``scene.reference_pose()``: the nominal pose where the
+goal does not vary), the current one at the reference pose moved by the pair's offset (in the
+reference camera's frame, so a label equals its offset).
 """
 
 from __future__ import annotations
@@ -169,14 +170,14 @@ def render_pairs(
     ``progress(k)`` is called with the number of pairs done since its last call.
     """
     n = len(offsets)
-    nominal = scene.nominal_pose()
     images = np.empty((n, 2, scene.size, scene.size, 3), dtype=np.uint8)
     poses = np.empty((n, 2, 4, 4), dtype=np.float64)
-    asked = offset_pose(nominal, offsets)
     pending = 0
     for i in range(n):
         scene.randomize(seeds[i])
-        poses[i] = scene.reach(np.stack([asked[i], nominal]))
+        reference = scene.reference_pose()
+        asked = offset_pose(reference, offsets[i][None])[0]
+        poses[i] = scene.reach(np.stack([asked, reference]))
         images[i] = scene.render(poses[i])
         pending += 1
         if progress is not None and (pending == PROGRESS_EVERY or i == n - 1):

@@ -1,8 +1,8 @@
 """The batched servo runner: B episodes in lock-step, one policy call per step.
 
 Episode ``e`` of a run with ``seed`` starts at offset ``e`` of
-``sample_offsets(scenario, B, default_rng(SeedSequence([seed, 3])))`` from the scene's nominal
-reference pose, in a scene randomized with ``SeedSequence([seed, 2, e])``. Datasets draw from
+``sample_offsets(scenario, B, default_rng(SeedSequence([seed, 3])))`` from the reference pose
+of a scene randomized with ``SeedSequence([seed, 2, e])`` (its goal, where the scene varies it). Datasets draw from
 streams 0 (offsets) and 1 (scenes), so a servo run never repeats the offsets or scenes of a
 dataset with the same seed. Every step
 renders the active episodes' current images, asks the policy for pose estimates once for all of
@@ -80,8 +80,14 @@ def start_offsets(scenario: Scenario, episodes: int, seed: int) -> np.ndarray:
     return sample_offsets(scenario, episodes, rng)
 
 
-def _errors(nominal: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    label = relative_pose_label(nominal, poses).astype(np.float64)
+def _reference_pose(scene: Scene, seed: int) -> np.ndarray:
+    """The goal of an episode: the scene's reference pose in its randomization ``seed``."""
+    scene.randomize(seed)
+    return scene.reference_pose()
+
+
+def _errors(goals: np.ndarray, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    label = relative_pose_label(goals, poses).astype(np.float64)
     return label, np.linalg.norm(label[:, :3], axis=1), np.linalg.norm(label[:, 3:], axis=1)
 
 
@@ -150,12 +156,12 @@ def _run(
     started = time.perf_counter()
     offsets = start_offsets(ranges, episodes, seed)
     seeds = [episode_scene_seed(seed, e) for e in range(episodes)]
-    nominal = scene.nominal_pose()
-    reference_poses = scene.reach(np.repeat(nominal[None], episodes, axis=0))
-    poses = scene.reach(offset_pose(nominal, offsets))
+    goals = np.stack([_reference_pose(scene, s) for s in seeds])
+    reference_poses = scene.reach(goals)
+    poses = scene.reach(offset_pose(goals, offsets))  # each offset from its own goal
     references = renderer.render(seeds, reference_poses)
 
-    _, pe, re = _errors(nominal, poses)
+    _, pe, re = _errors(reference_poses, poses)
     runs = [
         Episode(e, seeds[e], offsets[e].tolist(), pe=[float(pe[e])], re=[float(re[e])])
         for e in range(episodes)
@@ -171,7 +177,7 @@ def _run(
         if step == 0:
             for i, e in enumerate(active):
                 runs[e].images["start"] = current[i]
-        truth, _, _ = _errors(nominal, poses[active])
+        truth, _, _ = _errors(reference_poses[active], poses[active])
         photo = photometric_error(current, references[active])
         estimate = policy.estimate(
             Observation(current, references[active], active.copy(), photo, step, truth)
@@ -181,7 +187,7 @@ def _run(
         safe = np.where(finite[:, None], pose_estimate, 0.0)
         moved, v, w = control_step(poses[active], safe, settings)
         moved = scene.reach(moved)
-        _, new_pe, new_re = _errors(nominal, moved)
+        _, new_pe, new_re = _errors(reference_poses[active], moved)
         speed = np.linalg.norm(np.concatenate([v, w], axis=1), axis=1)
         keep = []
         for i, e in enumerate(active):

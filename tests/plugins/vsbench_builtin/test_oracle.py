@@ -48,7 +48,10 @@ def test_exact_poses_shrink_monotonically_below_1e_4_within_200_steps() -> None:
         assert pe[-1] < 1e-4 and re[-1] < 1e-4
         assert episode.converged and not episode.diverged
         # Both errors fall by the factor 1 − λ·dt per step (exactly for θu: same axis).
-        np.testing.assert_allclose(re[1:] / re[:-1], 0.9, rtol=1e-6)
+        # Where θu is down to ~1e-10 rad, the float64 rounding of composing poses with a
+        # tilted goal shows in the ratio: check it while θu is above 1e-8.
+        big = re[:-1] > 1e-8
+        np.testing.assert_allclose((re[1:] / re[:-1])[big], 0.9, rtol=1e-6)
     summary = run.summary()
     assert summary["convergence_rate"] == 1.0 and summary["closer_rate"] == 1.0
 

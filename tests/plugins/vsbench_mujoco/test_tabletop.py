@@ -214,3 +214,78 @@ def test_rendering_then_training_in_one_process_does_not_crash():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.strip().endswith("ok")
+
+
+def test_goal_factor_moves_the_reference_camera_and_the_brick() -> None:
+    from vsbench_mujoco.tabletop import GOAL_BRICK_SHIFT, GOAL_CAMERA_RANGES, TabletopScene
+
+    from vsbench.geometry import relative_pose_label
+
+    scene = TabletopScene(size=SIZE, randomization="none,goal")
+    nominal = scene.nominal_pose()
+    goals, bricks = [], []
+    for seed in range(40):
+        scene.randomize(seed)
+        goals.append(relative_pose_label(nominal[None], scene.reference_pose()[None])[0])
+        bricks.append(scene.target_corners().mean(axis=0))
+        # The rendered brick is where target_corners says it is.
+        mask = scene.render_target_mask(nominal[None])[0]
+        rows, cols = np.nonzero(mask)
+        uv = _project(scene, nominal, scene.target_corners())[:, :2]
+        assert abs(cols.mean() - uv[:, 0].mean()) < 1.5 and abs(rows.mean() - uv[:, 1].mean()) < 1.5
+    goals, bricks = np.array(goals), np.array(bricks)
+    limits = np.array(GOAL_CAMERA_RANGES)
+    assert np.all((goals >= limits[:, 0]) & (goals <= limits[:, 1]))
+    # Every component varies over a good part of its range.
+    assert np.all(np.ptp(goals, axis=0) > 0.5 * (limits[:, 1] - limits[:, 0]))
+    assert np.all(np.abs(bricks[:, :2]) <= GOAL_BRICK_SHIFT) and np.ptp(bricks[:, 0]) > 0.05
+    fixed = TabletopScene(size=SIZE, randomization="no_goal")
+    for seed in range(3):
+        fixed.randomize(seed)
+        np.testing.assert_array_equal(fixed.reference_pose(), nominal)
+    scene.close()
+    fixed.close()
+
+
+def test_the_brick_stays_in_view_over_the_lsd_range_from_any_goal() -> None:
+    """From 100 goals, every corner at sampled LSD offsets; the centre at the range's corners
+    (where all six components sit at their limits at once, a corner may leave the image)."""
+    from vsbench_mujoco.tabletop import TabletopScene
+
+    scene = TabletopScene(size=SIZE, randomization="none,goal")
+    extremes = _lsd_extremes()
+    rng = np.random.default_rng(0)
+    for seed in range(100):
+        scene.randomize(seed)
+        corners = scene.target_corners()
+        sampled = offset_pose(scene.reference_pose(), sample_offsets("lsd", 40, rng))
+        for pose in sampled:
+            uv = _project(scene, pose, corners)
+            assert np.all((uv[:, :2] >= -0.5) & (uv[:, :2] <= SIZE - 0.5)), (seed, pose)
+        for pose in offset_pose(scene.reference_pose(), extremes[seed::100]):
+            uv = _project(scene, pose, corners.mean(axis=0, keepdims=True))
+            assert np.all((uv[:, :2] >= 0) & (uv[:, :2] <= SIZE - 1)), (seed, pose)
+    scene.close()
+
+
+def test_noise_factor_degrades_each_image_the_same_way_for_the_same_pose() -> None:
+    from vsbench_mujoco.tabletop import TabletopScene
+
+    noisy = TabletopScene(size=SIZE, randomization="none,noise")
+    clean = TabletopScene(size=SIZE, randomization="none")
+    pose = noisy.nominal_pose()
+    moved = offset_pose(pose, np.array([0.01, 0, 0, 0, 0, 0]))
+    noisy.randomize(7)
+    first, again = noisy.render(pose[None])[0], noisy.render(pose[None])[0]
+    other_pose = noisy.render(moved)[0]
+    plain = clean.render(pose[None])[0].astype(float)
+    np.testing.assert_array_equal(first, again)  # the same pose gives the same bytes
+    difference = first.astype(float) - plain
+    assert 0.5 < difference.std() < 12  # some noise, well below the image's own contrast
+    assert not np.array_equal(first, other_pose)
+    # Segmentation renders carry no noise.
+    np.testing.assert_array_equal(
+        noisy.render_target_mask(pose[None]), clean.render_target_mask(pose[None])
+    )
+    noisy.close()
+    clean.close()
