@@ -13,20 +13,15 @@ datasets:
   val: {scene: tabletop, preset: lsd, role: val, seed: 1}
   test: {scene: tabletop, preset: lsd, role: test, seed: 2}
 
-# VGG16 trains ~5x slower than the others on a CPU: at the quick profile its rows see a third
-# of the training pairs for one epoch, so that the suite fits in an hour. The train-samples
-# column shows what each row saw.
+# Every row trains on the same pairs with the same schedule (the profile's), so that the rows
+# compare; the train-samples column shows it. VGG16 trains ~5x slower than the others on a CPU
+# and takes most of the suite's time.
 cells:
   - {id: constant, task: constant}
-  - id: single_vgg16
-    encoder: single_vgg16
-    profile_params: {quick: {train_pairs: 4000, epochs: 1}}
-  - id: siamese_vgg16
-    encoder: siamese_vgg16
-    profile_params: {quick: {train_pairs: 4000, epochs: 1}}
-  - id: ours_vgg16
-    encoder: ours_vgg16
-    profile_params: {quick: {train_pairs: 4000, epochs: 1}}
+  - {id: single_vgg16, encoder: single_vgg16}
+  - {id: siamese_vgg16, encoder: siamese_vgg16}
+  - {id: ours_vgg16, encoder: ours_vgg16}
+  - {id: single_googlenet, encoder: single_googlenet}
   - {id: siamese_googlenet, encoder: siamese_googlenet}
   - {id: ours_googlenet, encoder: ours_googlenet}
   - {id: single_resnet18, encoder: single_resnet18}
@@ -36,6 +31,9 @@ cells:
 
 metrics:
   rl: {label: RL, direction: down, format: .6f}
+  # RL again with every test pair's reference image taken from another pair (labels kept):
+  # higher means the design reads I*; near RL, it ignores I* (the constant row's equals its RL).
+  rl_shuffled: {label: RL shuffled I*, direction: up, format: .6f, short: shuffled I*}
   median_t: {label: median t error, direction: down, format: .2f, scale: 100, unit: cm, group: median error, short: t}
   median_r: {label: median θu error, direction: down, format: .3f, unit: rad, group: median error, short: θu}
   params: {label: params, direction: down, format: .2f, scale: 1.0e-6, unit: M}
@@ -43,11 +41,12 @@ metrics:
   train_time: {label: train time, direction: down, format: .0f, unit: s}
   inference_ms: {label: inference, direction: down, format: .2f, unit: ms/pair}
 
-columns: [rl, median_t, median_r, params, train_samples, train_time, inference_ms]
+columns: [rl, rl_shuffled, median_t, median_r, params, train_samples, train_time, inference_ms]
 # The LaTeX table a paper inputs fits one column of a two-column page; the training costs come
 # with `vsbench leaderboard publish cnn_design --latex-columns all`. Its cells show means only:
-# one test set gives no spread, and four `mean ± std` columns would not fit.
-latex_columns: [rl, median_t, median_r, params]
+# one test set gives no spread, and RL's `[low, high]` intervals would not fit (the Markdown,
+# HTML and CSV show them).
+latex_columns: [rl, rl_shuffled, median_t, median_r, params]
 latex_spread: false
 
 paper:

@@ -24,8 +24,9 @@ cells:
     val: null
     test: null
     params: {method: lsd_only, scenarios: [proximal, distal]}
-    # The quick profile's 2 epochs learn the pose offline but servo to a median 3 cm; the LSD
-    # regressor (shared by lsd_only and both switches) gets 4 (docs/servo.md, measured).
+    # 2 epochs learned the pose offline but servoed to a median 3 cm; the LSD regressor (shared
+    # by lsd_only and both switches) gets 4 (docs/servo.md, measured on tabletop v1), then the
+    # quick profile's fine-tune epoch at lr 1e-5 (added after the published run).
     profile_params: {quick: {fit: {epochs: 4}}}
   - id: comb
     task: servo

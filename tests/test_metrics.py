@@ -1,4 +1,4 @@
-"""RL and the median errors."""
+"""RL and the median errors, per-pair losses, the bootstrap interval and the derangement."""
 
 from __future__ import annotations
 
@@ -9,7 +9,14 @@ import pytest
 import torch
 
 from vsbench.geometry import theta_u_to_matrix_torch
-from vsbench.metrics import constant_predictor_metrics, pose_metrics, regression_loss
+from vsbench.metrics import (
+    bootstrap_mean_ci,
+    constant_predictor_metrics,
+    derangement,
+    pair_losses,
+    pose_metrics,
+    regression_loss,
+)
 
 
 def test_rl_is_the_reference_codes_normalised_mse() -> None:
@@ -58,3 +65,79 @@ def test_constant_predictor_uses_the_training_mean() -> None:
 def test_shape_mismatch_is_refused() -> None:
     with pytest.raises(ValueError, match=r"expected \(N, 6\)"):
         pose_metrics(torch.zeros(2, 6), torch.zeros(2, 5))
+
+
+def test_rl_is_the_mean_of_the_pair_losses() -> None:
+    rng = np.random.default_rng(4)
+    prediction, label = rng.normal(size=(2, 37, 6))
+    losses = pair_losses(prediction, label)
+    assert losses.shape == (37,)
+    assert losses.mean() == pytest.approx(
+        regression_loss(torch.tensor(prediction), torch.tensor(label))
+    )
+    # One pair, by hand: translation errors 0.3 and rotation errors 0.6 in one component.
+    pair = pair_losses([[0.3, 0, 0, 0, 0, 0.6]], [[0.0] * 6])
+    assert pair[0] == pytest.approx((0.09 / 3 + 0.2 * 0.36 / 3) / 1.2)
+    with pytest.raises(ValueError, match=r"expected \(N, 6\)"):
+        pair_losses(np.zeros((2, 6)), np.zeros((3, 6)))
+
+
+def test_pair_losses_take_read_only_arrays() -> None:
+    label = np.zeros((4, 6), dtype=np.float32)
+    label.flags.writeable = False  # as a memory-mapped dataset's labels are
+    assert pair_losses(np.ones((4, 6), dtype=np.float32), label) == pytest.approx([1.0] * 4)
+
+
+def test_bootstrap_interval_contains_the_mean_and_repeats_with_its_seed() -> None:
+    values = np.random.default_rng(0).exponential(size=200)
+    low, high = bootstrap_mean_ci(values)
+    assert low < values.mean() < high
+    assert bootstrap_mean_ci(values) == (low, high)
+    assert bootstrap_mean_ci(values, seed=0) == (low, high)
+    assert bootstrap_mean_ci(values, seed=1) != (low, high)
+    wider = bootstrap_mean_ci(values, level=0.99)
+    assert wider[0] < low and high < wider[1]
+
+
+@pytest.mark.parametrize("n", [100, 10_000])
+def test_bootstrap_width_is_the_normal_interval_of_the_mean(n: int) -> None:
+    """For normal data the 95 % interval is about ``2 · 1.96 · s / √n`` wide (``s`` the
+    sample's standard deviation, whose standard error the bootstrap estimates)."""
+    values = np.random.default_rng(n).normal(2.0, 3.0, size=n)
+    low, high = bootstrap_mean_ci(values)
+    expected = 2 * 1.96 * values.std(ddof=1) / math.sqrt(n)
+    assert high - low == pytest.approx(expected, rel=0.15)
+    assert high - low == pytest.approx(2 * 1.96 * 3.0 / math.sqrt(n), rel=0.25)
+
+
+def test_bootstrap_interval_narrows_with_more_samples() -> None:
+    rng = np.random.default_rng(5)
+    few = bootstrap_mean_ci(rng.normal(size=100))
+    many = bootstrap_mean_ci(rng.normal(size=10_000))
+    # Width goes as 1 / √n: a hundred times the samples, a tenth of the width.
+    assert (few[1] - few[0]) / (many[1] - many[0]) == pytest.approx(10.0, rel=0.2)
+
+
+def test_bootstrap_edge_cases() -> None:
+    assert bootstrap_mean_ci([0.25]) == (0.25, 0.25)
+    assert bootstrap_mean_ci(np.full(10, 3.0)) == (3.0, 3.0)
+    assert all(math.isnan(bound) for bound in bootstrap_mean_ci([1.0, float("nan"), 2.0]))
+    with pytest.raises(ValueError, match="at least one value"):
+        bootstrap_mean_ci([])
+    with pytest.raises(ValueError, match="level"):
+        bootstrap_mean_ci([1.0, 2.0], level=95)
+
+
+@pytest.mark.parametrize("n", [2, 3, 10, 1000])
+def test_derangement_is_a_permutation_without_fixed_points(n: int) -> None:
+    for seed in range(5):
+        mapping = derangement(n, seed)
+        assert sorted(mapping.tolist()) == list(range(n))
+        assert not np.any(mapping == np.arange(n))
+    assert np.array_equal(derangement(n, 3), derangement(n, 3))
+
+
+def test_derangement_depends_on_its_seed_and_needs_two_elements() -> None:
+    assert not np.array_equal(derangement(50, 0), derangement(50, 1))
+    with pytest.raises(ValueError, match="at least 2"):
+        derangement(1)

@@ -51,6 +51,7 @@ from vsbench.models.head import Head
 from vsbench.notices import notice
 from vsbench.offsets import offset_pose
 from vsbench.profiles import Profile, TrainingSchedule, get_profile
+from vsbench.recipes import Recipe
 from vsbench.scenes import Randomization, Scene
 from vsbench.suites.executors import CellFunction, Executor
 from vsbench.training.results import EvalResult, TrainResult
@@ -106,6 +107,7 @@ __all__ = [
     "Policy",
     "Profile",
     "Randomization",
+    "Recipe",
     "Register",
     "Scene",
     "TrainResult",

@@ -45,9 +45,12 @@ class Eq1Loss(nn.Module):
 
 
 class AutoBalanceLoss(nn.Module):
-    """Eq. 2 (Kendall & Cipolla): Σᵢ Lᵢ·exp(−ŝᵢ) + ŝᵢ over L = (MSE(t), MSE(θu)), ŝ learned.
+    """Eq. 2 (Kendall & Cipolla): Σᵢ Lᵢ·exp(−ŝᵢ) + ŝᵢ over Eq. 1's two terms, L = (‖t̂ − t‖₂,
+    ‖θ̂u − θu‖₂) averaged over the batch, with ŝ learned.
 
-    ``log_vars`` is a trainable parameter: give this module's parameters to the optimizer.
+    ``log_vars`` is a trainable parameter: give this module's parameters to the optimizer
+    (``PoseRegression`` does, without weight decay: a decay would pull each ŝᵢ towards 0, a
+    weight of 1, which is a prior the paper does not state).
     """
 
     def __init__(self, initial: tuple[float, float] = (0.0, 0.0)) -> None:
@@ -56,7 +59,12 @@ class AutoBalanceLoss(nn.Module):
 
     def forward(self, prediction: torch.Tensor, label: torch.Tensor) -> torch.Tensor:
         (t_hat, r_hat), (t, r) = split_pose(prediction), split_pose(label)
-        terms = torch.stack([nn.functional.mse_loss(t_hat, t), nn.functional.mse_loss(r_hat, r)])
+        terms = torch.stack(
+            [
+                torch.linalg.vector_norm(t_hat - t, dim=-1).mean(),
+                torch.linalg.vector_norm(r_hat - r, dim=-1).mean(),
+            ]
+        )
         return (terms * torch.exp(-self.log_vars) + self.log_vars).sum()
 
 

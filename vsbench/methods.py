@@ -12,11 +12,13 @@ model checkpoints; ``read_artifact`` refuses a folder written by another method.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from vsbench.errors import UsageError, did_you_mean
+from vsbench.recipes import NOTHING_TO_CHOOSE, Recipe
 
 if TYPE_CHECKING:
     import numpy as np
@@ -90,6 +92,10 @@ class Method:
 
     name = ""
     datasets: tuple[str, ...] = ()
+    # Named bundles of fit settings and policy options (``vsbench.recipes``); every method has
+    # ``vsbench`` (its defaults) and ``paper`` (as the paper describes it). This default:
+    # both empty, for a method with nothing to choose.
+    recipes: ClassVar[Mapping[str, Recipe]] = NOTHING_TO_CHOOSE
 
     def fit(
         self,

@@ -1,4 +1,5 @@
-"""Offline pose metrics: the regression loss RL and median translation / rotation errors."""
+"""Offline pose metrics: the regression loss RL and median translation / rotation errors, a
+bootstrap confidence interval of a mean, and the derangement of the shuffled-reference check."""
 
 from __future__ import annotations
 
@@ -17,6 +18,77 @@ def regression_loss(prediction: torch.Tensor, label: torch.Tensor, beta: float =
     mse_t = torch.mean((prediction[:, :3] - label[:, :3]) ** 2)
     mse_r = torch.mean((prediction[:, 3:6] - label[:, 3:6]) ** 2)
     return float((mse_t + beta * mse_r) / (1 + beta))
+
+
+def _double(values: Any) -> torch.Tensor:
+    if isinstance(values, torch.Tensor):
+        return values.detach().cpu().double()
+    # A copy: numpy inputs may be read-only memory maps, which torch will not wrap.
+    return torch.from_numpy(np.array(values, dtype=np.float64))
+
+
+def pair_losses(prediction: Any, label: Any, beta: float = BETA) -> np.ndarray:
+    """The loss of each pair, ``(mean(Δt²) + β·mean(Δθu²)) / (1 + β)`` over its 3 + 3
+    components: RL is their mean (both MSEs average over pairs and components alike)."""
+    prediction, label = _double(prediction), _double(label)
+    if prediction.shape != label.shape or prediction.ndim != 2 or prediction.shape[1] != 6:
+        raise ValueError(
+            f"expected (N, 6) predictions and labels, got {tuple(prediction.shape)} "
+            f"and {tuple(label.shape)}"
+        )
+    mse_t = torch.mean((prediction[:, :3] - label[:, :3]) ** 2, dim=1)
+    mse_r = torch.mean((prediction[:, 3:6] - label[:, 3:6]) ** 2, dim=1)
+    return ((mse_t + beta * mse_r) / (1 + beta)).numpy()
+
+
+# Resampled means are computed this many values at a time, so that memory stays bounded
+# (about 32 MB of indices) however large the test set.
+_BOOTSTRAP_CHUNK = 4_000_000
+
+
+def bootstrap_mean_ci(
+    values: Any, *, level: float = 0.95, resamples: int = 1000, seed: int = 0
+) -> tuple[float, float]:
+    """A percentile bootstrap confidence interval ``(low, high)`` of the mean of ``values``.
+
+    ``resamples`` samples of ``len(values)`` values, drawn with replacement from a generator
+    seeded with ``seed`` (same values and seed, same interval); ``low`` and ``high`` are the
+    ``(1 − level) / 2`` and ``(1 + level) / 2`` quantiles of their means. One value gives a
+    zero-width interval; a NaN among the values gives ``(nan, nan)``.
+    """
+    values = np.asarray(values, dtype=np.float64).ravel()
+    n = len(values)
+    if n == 0:
+        raise ValueError("bootstrap_mean_ci needs at least one value")
+    if not 0.0 < level < 1.0:
+        raise ValueError(f"level must be in (0, 1), got {level!r}")
+    if resamples < 1:
+        raise ValueError(f"resamples must be >= 1, got {resamples!r}")
+    rng = np.random.default_rng(seed)
+    per_chunk = max(1, _BOOTSTRAP_CHUNK // n)
+    means = np.empty(resamples)
+    for start in range(0, resamples, per_chunk):
+        stop = min(resamples, start + per_chunk)
+        picks = rng.integers(0, n, size=(stop - start, n))
+        means[start:stop] = values[picks].mean(axis=1)
+    tail = (1.0 - level) / 2
+    low, high = np.quantile(means, [tail, 1.0 - tail])
+    return float(low), float(high)
+
+
+def derangement(n: int, seed: int = 0) -> np.ndarray:
+    """A seeded permutation ``π`` of ``range(n)`` with no fixed point (``π[i] != i``).
+
+    The pairs are put in a random order and each takes the index of the next one in it (the
+    last takes the first): one cycle through all ``n``, so no index maps to itself. Needs
+    ``n >= 2``.
+    """
+    if n < 2:
+        raise ValueError(f"a derangement needs at least 2 elements, got {n}")
+    order = np.random.default_rng(seed).permutation(n)
+    mapping = np.empty(n, dtype=np.int64)
+    mapping[order] = np.roll(order, -1)
+    return mapping
 
 
 def rotation_errors(prediction: torch.Tensor, label: torch.Tensor) -> torch.Tensor:

@@ -98,11 +98,14 @@ PROFILES: dict[str, Profile] = {
         description="the default: a 2-core laptop CPU, a suite in under an hour",
         image_size=64,
         pairs={"train": 12000, "val": 500, "test": 1000},
-        # Measured on 16,000 LSD pairs, one epoch of ours_resnet18 from random init reached
-        # test RL 0.58× the constant predictor's at lr 1e-4, 0.65× at 3e-4, 1.04× at 1e-3,
-        # and 0.75× at batch 16.
+        # The paper's two stages at CPU scale: one epoch at lr 1e-4, then one more from the best
+        # checkpoint at 1e-5. On cnn_design's 12,000 LSD pairs (tabletop v2, goals varying),
+        # ours_resnet18 from random init reached test RL 0.49× the constant predictor's; two
+        # epochs at 1e-4 (the same 24,000 samples) 0.54×, and 2 + 1 0.40× at 1.5× the cost.
+        # Earlier, on 16,000 pairs, one epoch reached 0.58× at lr 1e-4, 0.65× at 3e-4, 1.04×
+        # at 1e-3, and 0.75× at batch 16.
         training=TrainingSchedule(
-            epochs=2, finetune_epochs=0, batch_size=32, pretrained=True, allow_random_init=True
+            epochs=1, finetune_epochs=1, batch_size=32, pretrained=True, allow_random_init=True
         ),
         episodes=20,
         steps=100,

@@ -7,19 +7,50 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from vsbench.api import Profile, UsageError, content_key, datasets_dir
+from vsbench.api import Profile, Recipe, UsageError, content_key, datasets_dir
 from vsbench_methods.training_cache import shared_training
 
 DEFAULT_ENCODER = "ours_resnet18"
 
-# Training defaults of every learned method's recipe (a method's ``fit`` overrides win):
-# swapped and zero-offset pairs, free to make (no renders), measured in docs/servo.md.
-AUGMENTATION = {"swap_fraction": 0.4, "zero_fraction": 0.1}
+# The learned methods' recipes. ``vsbench``: the reference code's MSE loss, swapped and
+# zero-offset pairs (free to make: no renders), and both run-time corrections, each measured in
+# docs/servo.md. ``paper``: as the paper's text says: Eq. 1, the pairs as rendered, no
+# corrections, and (for the switches) each regressor trained on its own data from the start.
+VSBENCH_FIT = {"loss": "mse", "swap_fraction": 0.4, "zero_fraction": 0.1}
+PAPER_FIT = {"loss": "eq1", "swap_fraction": 0.0, "zero_fraction": 0.0}
+CORRECTIONS = {"calibrate_bias": True, "symmetric": True}
+NO_CORRECTIONS = {"calibrate_bias": False, "symmetric": False}
+
+POSE_RECIPES = {
+    "vsbench": Recipe(
+        "MSE loss, swapped + zero pairs; bias calibration and the symmetric estimate",
+        fit=VSBENCH_FIT,
+        policy=CORRECTIONS,
+    ),
+    "paper": Recipe(
+        "the paper's text: Eq. 1 loss, pairs as rendered, no run-time corrections",
+        fit=PAPER_FIT,
+        policy=NO_CORRECTIONS,
+    ),
+}
+SWITCH_RECIPES = {
+    "vsbench": Recipe(
+        f"{POSE_RECIPES['vsbench'].description}; the SSD regressor fine-tuned from the LSD one",
+        fit={**VSBENCH_FIT, "ssd_from_lsd": True},
+        policy=CORRECTIONS,
+    ),
+    "paper": Recipe(
+        f"{POSE_RECIPES['paper'].description}; each regressor trained on its own data alone",
+        fit={**PAPER_FIT, "ssd_from_lsd": False},
+        policy=NO_CORRECTIONS,
+    ),
+}
 
 
 def with_recipe(settings: dict[str, Any]) -> dict[str, Any]:
-    """``settings`` over the recipe's defaults."""
-    return {**AUGMENTATION, **settings}
+    """``settings`` over the ``vsbench`` recipe's training choices (what ``fit`` does when
+    called without a recipe)."""
+    return {**VSBENCH_FIT, **settings}
 
 
 def without_none(settings: dict[str, Any]) -> dict[str, Any]:

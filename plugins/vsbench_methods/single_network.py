@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 from vsbench.api import Method, Profile
 from vsbench_methods.pose_training import (
     DEFAULT_ENCODER,
+    POSE_RECIPES,
     combined,
     require_data,
     train_pose,
@@ -28,6 +29,7 @@ class SingleNetworkMethod(Method):
     ``network`` (the run folder in the artifact)."""
 
     network = ""
+    recipes = POSE_RECIPES
 
     def fit(
         self,

@@ -14,6 +14,8 @@ from typing import TYPE_CHECKING, Any
 from vsbench.api import MODE_SSD, Method, Observation, Profile, UsageError
 from vsbench_methods.pose_training import (
     DEFAULT_ENCODER,
+    POSE_RECIPES,
+    SWITCH_RECIPES,
     combined,
     require_data,
     train_lsd_then_ssd,
@@ -68,6 +70,7 @@ class VanillaSwitch(Method):
     """
 
     name = "vanilla_switch"
+    recipes = SWITCH_RECIPES
     datasets = ("lsd", "ssd")
 
     def fit(
@@ -131,6 +134,7 @@ class CnnSwitch(Method):
     The paper's "CNN-switch"."""
 
     name = "cnn_switch"
+    recipes = SWITCH_RECIPES
     datasets = ("lsd", "ssd")
 
     def fit(
@@ -224,6 +228,7 @@ class ImplicitSwitch(Method):
     reported as the mode."""
 
     name = "implicit_switch"
+    recipes = POSE_RECIPES
     datasets = ("lsd", "ssd")
 
     def fit(

@@ -67,8 +67,9 @@ def test_text_shows_datasets_fit_settings_and_policy_options(capsys) -> None:
     policy = lines.index("policy options (a servo cell's params.options):")
     assert fit < policy
     assert "  ssd_epochs: int | None = None" in lines[fit:policy]
-    assert any(line.startswith("  any training-schedule field: epochs,") for line in lines)
-    assert lines[policy + 1 :] == [
+    assert any(line.startswith("  any training setting: swap_fraction,") for line in lines)
+    recipes = lines.index("recipes (a servo cell's recipe:, vsbench servo --recipe):")
+    assert lines[policy + 1 : recipes] == [
         "  threshold: float | None = None",
         "  latch: bool = True",
         "  calibrate_bias: bool = True",
@@ -76,6 +77,14 @@ def test_text_shows_datasets_fit_settings_and_policy_options(capsys) -> None:
         "  precision: str = 'auto'",
         "  fast: bool = True",
     ]
+    # Each recipe with what it sets; the paper's trains each regressor on its own data.
+    paper = next(i for i, line in enumerate(lines) if line.startswith("  paper: "))
+    assert paper > recipes
+    assert (
+        lines[paper + 1]
+        == "    fit: loss=eq1, swap_fraction=0.0, zero_fraction=0.0, ssd_from_lsd=False"
+    )
+    assert lines[paper + 2] == "    policy: calibrate_bias=False, symmetric=False"
 
 
 def test_oracle_trains_nothing_and_lists_its_noise_options(capsys) -> None:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 SUITE = Path(__file__).parents[2] / "suites" / "switching.yaml"
@@ -38,6 +39,11 @@ def test_switching_spec_has_the_paper_rows_and_columns() -> None:
     assert comb.params["data"]["ssd"]["preset"] == "ssd" and comb.params["method"] == "comb"
 
 
+def episode_values(folder: Path, scenario: str, key: str) -> np.ndarray:
+    run = json.loads((folder / f"servo-{scenario}.json").read_text())
+    return np.array([episode[key] for episode in run["episodes"]])
+
+
 def test_oracle_cell_runs_and_scores_both_scenarios(tmp_path: Path) -> None:
     from vsbench.suites.servo_task import run_servo
     from vsbench.suites.spec import load_spec
@@ -48,14 +54,65 @@ def test_oracle_cell_runs_and_scores_both_scenarios(tmp_path: Path) -> None:
     assert stages == ["train", "servo proximal", "servo distal"]
     assert metrics["size_mb"].value == 0.0
     for scenario in ("proximal", "distal"):
-        assert metrics[f"{scenario}_pe"].n == 2  # the smoke profile's episodes
-        assert metrics[f"{scenario}_pe"].spread is not None
-        assert 0.0 <= metrics[f"{scenario}_converged"].value <= 1.0
         run = json.loads((tmp_path / f"servo-{scenario}.json").read_text())
         assert run["settings"]["steps"] == 10 and len(run["episodes"]) == 2
+        assert [e["steps_run"] for e in run["episodes"]] == [10, 10]
+        start_pe = episode_values(tmp_path, scenario, "start_pe")
+        final_pe = episode_values(tmp_path, scenario, "final_pe")
+        start_re = episode_values(tmp_path, scenario, "start_re")
+        final_re = episode_values(tmp_path, scenario, "final_re")
+        # The oracle's exact pose with the default λ·dt = 0.1: ten steps leave 0.9¹⁰ of the
+        # start rotation (exactly, up to the float32 labels) and very nearly of the distance.
+        np.testing.assert_allclose(final_re, 0.9**10 * start_re, rtol=1e-6)
+        np.testing.assert_allclose(final_pe, 0.9**10 * start_pe, rtol=1e-4)
+        # The metrics are the mean and the population std of the episodes' final errors
+        # (for two values: half their difference), over both episodes.
+        for name, finals in (("pe", final_pe), ("re", final_re)):
+            metric = metrics[f"{scenario}_{name}"]
+            assert metric.n == 2
+            assert metric.value == pytest.approx((finals[0] + finals[1]) / 2, rel=1e-12)
+            assert metric.spread == pytest.approx(abs(finals[0] - finals[1]) / 2, rel=1e-12)
+            assert metric.spread > 0
+        # Two values: the median is their mean.
+        assert metrics[f"{scenario}_pe_median"].value == pytest.approx(final_pe.mean(), rel=1e-12)
+        # 35 % of a start at several cm is still above 1 cm: ten steps do not converge.
+        assert np.all(final_pe > 0.01)
+        assert metrics[f"{scenario}_converged"].value == 0.0
+        assert metrics[f"{scenario}_closer"].value == 1.0
         assert (tmp_path / "plots" / scenario / "episode-000.png").is_file()
-    assert metrics["proximal_closer"].value == 1.0
+    # distal starts are drawn from the same stream as proximal ones, in ranges twice as wide
+    # for the translation: the same episodes at twice the distance.
+    np.testing.assert_allclose(
+        episode_values(tmp_path, "distal", "start_pe"),
+        2 * episode_values(tmp_path, "proximal", "start_pe"),
+        rtol=1e-6,
+    )
     assert provenance["method"] == "oracle" and provenance["servo"]["steps"] == 10
+
+
+def test_the_cells_servo_settings_decide_convergence(tmp_path: Path) -> None:
+    from vsbench.suites.servo_task import run_servo
+    from vsbench.suites.spec import CellSpec
+
+    # λ·dt = 0.5: ten steps leave 0.5¹⁰ ≈ 1e-3 of the start, far inside 1 cm and 1°.
+    cell = CellSpec(
+        id="oracle",
+        task="servo",
+        params={"method": "oracle", "scenarios": ["proximal"], "servo": {"gain": 5.0}},
+    )
+    metrics, provenance = run_servo(prepared_cell(cell, tmp_path, {}), lambda stage: None)
+    start_re = episode_values(tmp_path, "proximal", "start_re")
+    final_re = episode_values(tmp_path, "proximal", "final_re")
+    np.testing.assert_allclose(final_re, 0.5**10 * start_re, rtol=1e-5)
+    assert metrics["proximal_converged"].value == 1.0
+    assert provenance["servo"]["gain"] == 5.0 and provenance["servo"]["steps"] == 10
+    # The errors only shrink, so an episode converged at the first step inside 1 cm and 1°.
+    run = json.loads((tmp_path / "servo-proximal.json").read_text())
+    for episode in run["episodes"]:
+        traces = episode["traces"]
+        pairs = zip(traces["pe"], traces["re"], strict=True)
+        inside = [pe < 0.01 and re < np.radians(1.0) for pe, re in pairs]
+        assert 0 < episode["steps_to_converge"] == inside.index(True) < 10
 
 
 def test_bad_servo_cells_are_named() -> None:
@@ -99,8 +156,23 @@ def test_profile_params_reach_the_servo_cell(tmp_path: Path) -> None:
     assert stages == ["train", "servo proximal"]
 
 
-@pytest.mark.parametrize("metric", ["proximal_pe", "distal_re"])
-def test_paper_values_are_numbers(metric: str) -> None:
+def test_paper_table_covers_the_learned_rows_with_consistent_sizes() -> None:
     from vsbench.suites.spec import load_spec
 
-    assert all(isinstance(row[metric], float) for row in load_spec(SUITE).paper.values())
+    spec = load_spec(SUITE)
+    # Every learned row and no oracle row (the paper has none); the columns of its table.
+    assert list(spec.paper) == [
+        "lsd_only",
+        "comb",
+        "vanilla_switch",
+        "cnn_switch",
+        "implicit_switch",
+    ]
+    for row in spec.paper.values():
+        assert set(row) == {"size_mb", "proximal_pe", "proximal_re", "distal_pe", "distal_re"}
+    # The sizes follow the networks each method holds: comb is one network like lsd_only, the
+    # vanilla switch two of them, and the CNN switch adds a classifier to those two.
+    size = {name: row["size_mb"] for name, row in spec.paper.items()}
+    assert size["comb"] == size["lsd_only"]
+    assert size["vanilla_switch"] == pytest.approx(2 * size["lsd_only"])
+    assert size["cnn_switch"] > size["vanilla_switch"]

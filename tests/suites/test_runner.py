@@ -6,6 +6,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from vsbench.errors import UsageError
@@ -42,6 +43,18 @@ def write_suite(folder: Path, text: str, name: str = "tiny") -> Path:
     return path
 
 
+def smoke_labels(suite: Path, dataset: str) -> np.ndarray:
+    """The float64 labels of a suite dataset at the smoke profile, from the data cache."""
+    from vsbench.data.dataset import load_dataset
+    from vsbench.profiles import get_profile
+    from vsbench.suites import datasets
+    from vsbench.suites.spec import load_spec
+
+    spec = load_spec(suite)
+    path = datasets.ensure(spec.datasets[dataset], get_profile("smoke")).path
+    return np.asarray(load_dataset(path).labels, dtype=np.float64)
+
+
 def vsbench(*args: str, env: dict[str, str]) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, "-m", "vsbench.cli", *args], capture_output=True, text=True, env=env
@@ -54,8 +67,27 @@ def test_suite_runs_then_reuses_every_cell(env, tmp_path):
     assert [r.cell for r in first.results] == ["constant", "ours_resnet18"]
     assert all(r.status == "ok" for r in first.results)
     assert first.reused == []
-    trained = first.results[1]
-    assert trained.metrics["rl"].value > 0 and trained.metrics["params"].value > 1e7
+    constant, trained = first.results
+    # The constant cell scores the training set's mean label on the test set: RL by hand,
+    # (MSE(t) + 0.2·MSE(θu)) / 1.2 over every test pair and component.
+    train_labels, test_labels = smoke_labels(suite, "train"), smoke_labels(suite, "test")
+    mean = train_labels.mean(axis=0)
+    assert constant.provenance["label_mean"] == pytest.approx(mean.tolist(), rel=1e-12)
+    error = test_labels - mean.astype(np.float32)  # the prediction is float32
+    rl = (np.mean(error[:, :3] ** 2) + 0.2 * np.mean(error[:, 3:] ** 2)) / 1.2
+    assert constant.metrics["rl"].value == pytest.approx(rl, rel=1e-6)
+    assert constant.metrics["rl"].n == len(test_labels) == 32  # the smoke profile's test set
+    assert constant.metrics["params"].value == 0.0
+    # The median translation error over the 32 pairs: between the two middle values (torch's
+    # median takes the lower one, numpy's their mean).
+    distances = np.sort(np.linalg.norm(error[:, :3], axis=1))
+    assert distances[15] - 1e-6 <= constant.metrics["median_t"].value <= distances[16] + 1e-6
+    # The trained cell: a model's RL on the same test set, not the baseline's; one epoch of
+    # the 64 smoke training pairs (the cell's params, not the profile's 4 + 1 epochs).
+    assert trained.metrics["rl"].n == 32
+    assert trained.metrics["rl"].value != pytest.approx(constant.metrics["rl"].value, rel=1e-3)
+    assert trained.metrics["train_samples"].value == 64.0
+    assert trained.metrics["params"].value > 1e7
     assert trained.provenance["precision"] in {"bf16-mixed", "32-true"}
     assert trained.versions["vsbench"] and trained.hardware["cpu_count"]
     assert trained.config["profile"]["training"]["epochs"] == 4  # params override, not profile

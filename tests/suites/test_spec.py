@@ -39,14 +39,23 @@ def test_builtin_suites_validate():
         assert spec.all_cells()
 
 
-def test_cnn_design_has_the_papers_nine_rows_and_the_constant_baseline():
+def test_cnn_design_has_all_nine_designs_on_one_schedule_and_the_constant_baseline():
+    from itertools import product
+
     spec = load_spec(SUITES / "cnn_design.yaml")
-    ids = [cell.id for cell in spec.all_cells()]
-    assert ids[0] == "constant"
-    assert sorted(ids[1:]) == sorted(spec.paper)
-    assert len(spec.paper) == 9
-    eq2 = next(c for c in spec.all_cells() if c.id == "ours_resnet18_eq2")
+    cells = spec.all_cells()
+    assert cells[0].id == "constant"
+    designs = {f"{f}_{b}" for f, b in product(("single", "siamese", "ours"), BACKBONES)}
+    assert {c.encoder for c in cells[1:]} == designs
+    # The paper has no figure for single_googlenet; every other row has one.
+    assert set(spec.paper) == {c.id for c in cells[1:]} - {"single_googlenet"}
+    # Every row trains on the same pairs with the profile's schedule: nothing per row.
+    assert all(c.params == {} and c.profile_params == {} for c in cells)
+    eq2 = next(c for c in cells if c.id == "ours_resnet18_eq2")
     assert (eq2.encoder, eq2.loss) == ("ours_resnet18", "auto")
+
+
+BACKBONES = ("vgg16", "googlenet", "resnet18")
 
 
 def test_matrix_expands_after_listed_cells(tmp_path):

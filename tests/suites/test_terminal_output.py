@@ -52,13 +52,28 @@ def test_suite_run_prints_only_vsbench_lines(tmp_path):
     done = vsbench("suite", "run", str(suite), "--profile", "smoke", home=home)
     assert done.returncode == 0, done.stderr
     assert_no_chatter(done.stdout + done.stderr)
-    assert "[ours_resnet18] train" in done.stderr
-    assert "[ours_resnet18] ok in" in done.stderr
+    lines = done.stderr.splitlines()
+    # The run's estimate comes first, before any dataset or cell.
+    assert lines[0].startswith("vsbench: estimated "), done.stderr
+    assert "for 2 cells (0 cached) and 3 datasets to render; measured in " in lines[0]
+    assert "1 design train at " in lines[0] and "rendering " in lines[0]
+    assert "[ours_resnet18] train" in lines
+    # The training's own progress, at least once it ended: 64 pairs in batches of 16.
+    assert "[ours_resnet18] train epoch 1/1 batch 4/4 " in done.stderr
+    assert "[ours_resnet18] ok in" in done.stderr and ", estimated " in done.stderr
     assert "2 cells (2 ran, 0 cached)" in done.stdout
     # Kept in the run folder instead of dropped.
     (log,) = home.glob("cells/*/run/logs/lightning.log")
     kept = log.read_text()
     assert "GPU available" in kept and "LeafSpec" in kept
+
+    # Everything cached: nothing to time, and the estimate says so.
+    again = vsbench("suite", "run", str(suite), "--profile", "smoke", home=home)
+    assert again.returncode == 0, again.stderr
+    assert again.stderr.splitlines()[0] == "vsbench: estimated 0 s: all 2 cells cached"
+    assert "2 cells (0 ran, 2 cached)" in again.stdout
+    quiet = vsbench("suite", "run", str(suite), "--profile", "smoke", "--no-estimate", home=home)
+    assert quiet.returncode == 0 and "estimated" not in quiet.stderr
 
 
 def test_train_keeps_its_progress_bar_but_no_chatter(tmp_path, datasets):

@@ -102,6 +102,7 @@ def _method_settings(cls: type) -> dict[str, Any]:
     needs), the ``fit`` keyword settings (``params.fit``) and the keyword-only ``policy``
     options (``params.options``), read from the signatures; nothing is imported or run."""
     from vsbench.profiles import TrainingSchedule
+    from vsbench.recipes import TRAINING_OPTIONS
 
     datasets = list(cls.datasets)
     fit_more = _catch_all(cls.fit)
@@ -111,12 +112,15 @@ def _method_settings(cls: type) -> dict[str, Any]:
         # Method.fit passes further params.fit keys on to training (fields of the schedule).
         "fit_settings_more": fit_more,
         "training_settings": (
-            [f.name for f in dataclasses.fields(TrainingSchedule)] if fit_more and datasets else []
+            [*TRAINING_OPTIONS, *(f.name for f in dataclasses.fields(TrainingSchedule))]
+            if fit_more and datasets
+            else []
         ),
         "fit_doc": _own_doc(cls.fit),
         "policy_options": _keywords(cls.policy, skip=("artifact",), keyword_only=True),
         "policy_options_more": _catch_all(cls.policy),
         "policy_doc": _own_doc(cls.policy),
+        "recipes": {name: recipe.to_dict() for name, recipe in cls.recipes.items()},
     }
 
 
@@ -167,7 +171,7 @@ def _print_method_settings(info: dict[str, Any], indent: str) -> None:
     _print_doc(info["fit_doc"], inner)
     _print_parameters(info["fit_settings"], inner)
     if info["training_settings"]:
-        print(f"{inner}any training-schedule field: {', '.join(info['training_settings'])}")
+        print(f"{inner}any training setting: {', '.join(info['training_settings'])}")
     elif info["fit_settings_more"] and info["fit_settings"]:
         print(f"{inner}any other keyword (**{info['fit_settings_more']})")
     elif not info["fit_settings"]:
@@ -180,6 +184,13 @@ def _print_method_settings(info: dict[str, Any], indent: str) -> None:
         print(f"{inner}{more} (**{info['policy_options_more']}, passed on by the method)")
     elif not info["policy_options"]:
         print(f"{inner}none")
+    print(f"{indent}recipes (a servo cell's recipe:, vsbench servo --recipe):")
+    for name, recipe in info["recipes"].items():
+        print(f"{inner}{name}: {recipe['description']}")
+        for part in ("fit", "policy"):
+            if recipe[part]:
+                values = ", ".join(f"{k}={v}" for k, v in recipe[part].items())
+                print(f"{inner}  {part}: {values}")
 
 
 def _print_description(info: dict[str, Any], indent: str = "") -> None:

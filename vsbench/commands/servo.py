@@ -75,6 +75,8 @@ def cmd_servo(args: argparse.Namespace) -> int:
         settings=settings,
         size=args.size,
         seed=args.seed,
+        randomization=args.randomization,
+        recipe=args.recipe,
         options=parse_options(args.option),
         workers=args.workers or default_workers(),
         on_step=recorder,
@@ -170,6 +172,16 @@ def add_commands(subparsers: Any) -> None:
         "--workers",
         type=positive_int("--workers"),
         help="render processes (default: the number of cores; 1 renders in this process)",
+    )
+    servo.add_argument(
+        "--recipe",
+        help="the method's recipe whose run-time corrections apply: vsbench (default) or paper "
+        "(vsbench plugins show METHOD lists them)",
+    )
+    servo.add_argument(
+        "--randomization",
+        metavar="SPEC",
+        help="scene randomization, e.g. no_goal for the paper's fixed goal (default: all on)",
     )
     servo.add_argument(
         "--option", action="append", metavar="KEY=VALUE", help="a method option, e.g. noise_t=0.01"

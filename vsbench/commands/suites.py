@@ -21,6 +21,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         address=args.address,
         results_root=args.results,
+        estimate=args.estimate,
     )
     board = table.build(outcome.spec, outcome.profile.name, outcome.results)
     console = Console(width=max(Console().width, 140))
@@ -88,6 +89,13 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
         "--results",
         type=Path,
         help="results root; cells land in ROOT/<suite>/<profile> (default: the vsbench home)",
+    )
+    run.add_argument(
+        "--no-estimate",
+        dest="estimate",
+        action="store_false",
+        help="skip the estimate of the run's time (a few timed training batches per design) "
+        "that is printed before the first cell",
     )
     run.set_defaults(handler=cmd_run)
     listing = actions.add_parser("list", help="every registered suite")

@@ -75,6 +75,15 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _with_ci(value: float | None, ci: tuple[float, float] | None) -> str:
+    """``0.006100  95% CI [0.005800, 0.006400]``; a dash where there is no value."""
+    if value is None:
+        return "—"
+    if ci is None:
+        return f"{value:.6f}"
+    return f"{value:.6f}  95% CI [{ci[0]:.6f}, {ci[1]:.6f}]"
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from vsbench.training.train import evaluate
 
@@ -84,6 +93,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         batch_size=args.batch_size,
         precision=args.precision,
         device=args.device,
+        seed=args.seed,
     )
     if args.json:
         print(json.dumps(scores.to_dict(), indent=2))
@@ -91,7 +101,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     constant = "—" if scores.constant_rl is None else f"{scores.constant_rl:.6f}"
     batch1 = "—" if scores.ms_per_pair_batch1 is None else f"{scores.ms_per_pair_batch1:.2f}"
     print(f"{scores.encoder} on {scores.data} ({scores.n} pairs, {scores.precision})")
-    print(f"  RL            {scores.rl:.6f}   (constant predictor {constant})")
+    print(f"  RL            {_with_ci(scores.rl, scores.rl_ci)}   (constant predictor {constant})")
+    shuffled = _with_ci(scores.rl_shuffled, scores.rl_shuffled_ci)
+    what = (
+        "(needs 2 pairs or more)"
+        if scores.rl_shuffled is None
+        else "(each pair with another pair's I*)"
+    )
+    print(f"  RL shuffled   {shuffled}   {what}")
     print(f"  median t err  {scores.median_t_m:.4f} m")
     print(f"  median r err  {scores.median_r_rad:.4f} rad")
     print(
@@ -169,5 +186,11 @@ def add_commands(subparsers: Any) -> None:
     evaluate.add_argument("--batch-size", type=int, default=64)
     evaluate.add_argument("--precision", default="auto", choices=list(PRECISIONS))
     evaluate.add_argument("--device", default="cpu", help="cpu or cuda")
+    evaluate.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="seed of the shuffled references and of the bootstrap resamples (0)",
+    )
     evaluate.add_argument("--json", action="store_true", help="machine-readable output")
     evaluate.set_defaults(handler=cmd_evaluate)

@@ -134,5 +134,7 @@ def terminal_table(board: table.Leaderboard):  # -> rich.table.Table
     best = board.best_row(board.primary_metric)
     for row in board.rows:
         style = "bold" if row.cell == best else ("red" if row.status != "ok" else None)
-        out.add_row(row.cell, *row_texts(board, row), style=style)
+        # An interval on a line of its own under its value keeps the columns narrow.
+        texts = [text.replace(" [", "\n[") for text in row_texts(board, row)]
+        out.add_row(row.cell, *texts, style=style)
     return out

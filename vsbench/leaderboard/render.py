@@ -72,6 +72,9 @@ def to_csv(board: Leaderboard) -> str:
     header = ["cell", "status"]
     for key in board.columns:
         header += [key, f"{key}_spread", f"{key}_n"]
+        # Interval columns only where some row has one, so a board without stays as it was.
+        if board.has_interval(key):
+            header += [f"{key}_ci_low", f"{key}_ci_high"]
         if board.has_paper(key):
             header.append(f"{key}_paper")
     writer.writerow(header)
@@ -80,6 +83,8 @@ def to_csv(board: Leaderboard) -> str:
         for key in board.columns:
             value = row.values.get(key)
             line += [value.value, value.spread, value.n] if value else ["", "", ""]
+            if board.has_interval(key):
+                line += [value.ci_low, value.ci_high] if value else ["", ""]
             if board.has_paper(key):
                 line.append(row.paper.get(key))
         writer.writerow(["" if item is None else item for item in line])
@@ -301,6 +306,10 @@ def _latex_cell(board: Leaderboard, row: Row, key: str) -> str:
     text = _latex_number(board.number(key, measured.value))
     if board.latex_spread and measured.spread is not None:
         text += r" $\pm$ " + _latex_number(board.number(key, measured.spread))
+    if board.latex_spread and measured.interval is not None:
+        low, high = (_latex_number(board.number(key, bound)) for bound in measured.interval)
+        # Braced, so that no bracket can be read as the optional argument of a command.
+        text += f" {{[}}{low}, {high}{{]}}"
     return text
 
 
@@ -452,10 +461,19 @@ def to_png(board: Leaderboard, path: Path) -> None:
     key = board.primary_metric
     rows = [r for r in board.rows if r.status == "ok" and r.values.get(key)]
     values = [r.values[key].value or 0.0 for r in rows]
-    spreads = [r.values[key].spread or 0.0 for r in rows]
+    # Error bars: the confidence interval where there is one, else the spread (± std).
+    below, above = [], []
+    for row, value in zip(rows, values, strict=True):
+        measured = row.values[key]
+        if measured.interval is not None:
+            below.append(max(value - measured.interval[0], 0.0))
+            above.append(max(measured.interval[1] - value, 0.0))
+        else:
+            below.append(measured.spread or 0.0)
+            above.append(measured.spread or 0.0)
     figure, axes = plt.subplots(figsize=(max(6.0, 0.7 * len(rows) + 2), 4.0))
     positions = range(len(rows))
-    axes.bar(positions, values, yerr=spreads, color="#4c72b0", label="vsbench", capsize=3)
+    axes.bar(positions, values, yerr=[below, above], color="#4c72b0", label="vsbench", capsize=3)
     paper = [(i, r.paper.get(key)) for i, r in enumerate(rows) if r.paper.get(key) is not None]
     if paper:
         axes.scatter(*zip(*paper, strict=True), color="#dd8452", zorder=3, label="paper")

@@ -55,6 +55,13 @@ class Leaderboard:
     def has_paper(self, key: str) -> bool:
         return any(row.paper.get(key) is not None for row in self.rows)
 
+    def has_interval(self, key: str) -> bool:
+        """Whether any row's ``key`` has a confidence interval (the CSV's ``_ci_`` columns)."""
+        return any(
+            row.values.get(key) is not None and row.values[key].interval is not None
+            for row in self.rows
+        )
+
     def number(self, key: str, value: float | None) -> str:
         """A value in the metric's format and scale; an em dash where there is none."""
         if value is None or (isinstance(value, float) and math.isnan(value)):
@@ -71,6 +78,9 @@ class Leaderboard:
         text = self.number(key, measured.value)
         if measured.spread is not None:
             text += f" {plus_minus} {self.number(key, measured.spread)}"
+        if measured.interval is not None:
+            low, high = measured.interval
+            text += f" [{self.number(key, low)}, {self.number(key, high)}]"
         return text
 
     def best_row(self, key: str) -> str | None:

@@ -236,13 +236,15 @@ def _run(
     )
 
 
-def load_policy(method: str, checkpoint: str | Path | None, **options: Any) -> Policy:
-    """The policy of registered method ``method`` from its artifact folder."""
-    from vsbench import plugins
-    from vsbench.methods import check_policy_options
+def load_policy(
+    method: str, checkpoint: str | Path | None, recipe: str | None = None, **options: Any
+) -> Policy:
+    """The policy of registered method ``method`` from its artifact folder, with the policy
+    options of ``recipe`` (default ``vsbench``) under ``options``."""
+    from vsbench import plugins, recipes
 
     method_cls = plugins.get("method", method).obj
-    check_policy_options(method_cls, options)
+    _, options = recipes.resolve(method_cls, recipe, None, options)
     if checkpoint is not None and not Path(checkpoint).exists():
         raise UsageError(f"checkpoint {checkpoint} does not exist")
     return method_cls().policy(Path(checkpoint) if checkpoint is not None else None, **options)
@@ -259,6 +261,7 @@ def servo(
     size: int | None = None,
     seed: int = 0,
     randomization: Any = None,
+    recipe: str | None = None,
     options: Mapping[str, Any] | None = None,
     progress: Progress | None = None,
     on_step: StepHook | None = None,
@@ -268,13 +271,14 @@ def servo(
     (rendering in ``workers`` processes when more than 1).
 
     ``size`` defaults to the size the policy was trained at (64 for a policy without one); a
-    ``size`` that differs from it is refused.
+    ``size`` that differs from it is refused. ``recipe`` names the method's recipe whose
+    run-time corrections apply (default ``vsbench``); ``options`` override them.
     """
     from vsbench import plugins
 
     settings = settings or ServoSettings()
     resolve_ranges(scenario)  # bad ranges fail before anything loads
-    policy = load_policy(method, checkpoint, **dict(options or {}))
+    policy = load_policy(method, checkpoint, recipe, **dict(options or {}))
     side = size or policy.image_size or 64
     scene_cls = plugins.get("scene", scene).obj
     with scene_cls(seed=seed, randomization=randomization, size=side) as world:

@@ -5,7 +5,15 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    SerializerFunctionWrapHandler,
+    ValidationError,
+    model_serializer,
+    model_validator,
+)
 
 from vsbench.atomic import write_json_atomic
 from vsbench.errors import UsageError
@@ -14,13 +22,43 @@ SCHEMA_VERSION = 1
 
 
 class MetricValue(BaseModel):
-    """A measured figure: its value, its spread (a standard deviation) and the sample count."""
+    """A measured figure: its value, its spread (a standard deviation), the sample count and,
+    where one was computed, a confidence interval ``[ci_low, ci_high]`` of the value (95 %,
+    percentile bootstrap: ``vsbench.metrics.bootstrap_mean_ci``).
+
+    An interval is written to JSON only where there is one, so a value without it reads and
+    writes exactly as before the interval existed."""
 
     model_config = ConfigDict(extra="forbid")
 
     value: float | None
     spread: float | None = None
     n: int = 1
+    ci_low: float | None = None
+    ci_high: float | None = None
+
+    @model_validator(mode="after")
+    def _interval_is_whole(self) -> MetricValue:
+        if (self.ci_low is None) != (self.ci_high is None):
+            raise ValueError("a confidence interval needs both ci_low and ci_high")
+        if self.ci_low is not None and self.ci_low > self.ci_high:
+            raise ValueError(f"ci_low {self.ci_low} is above ci_high {self.ci_high}")
+        return self
+
+    @model_serializer(mode="wrap")
+    def _without_absent_interval(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        data = handler(self)
+        if self.ci_low is None and self.ci_high is None:
+            data.pop("ci_low", None)
+            data.pop("ci_high", None)
+        return data
+
+    @property
+    def interval(self) -> tuple[float, float] | None:
+        """``(ci_low, ci_high)``, or None where no interval was computed."""
+        if self.ci_low is None or self.ci_high is None:
+            return None
+        return self.ci_low, self.ci_high
 
 
 class CellResult(BaseModel):

@@ -8,7 +8,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import vsbench
 from vsbench import interrupts, plugins, provenance
@@ -19,7 +19,12 @@ from vsbench.suites import cache
 from vsbench.suites.results import CellResult, read_result, write_result
 from vsbench.suites.spec import CellSpec, SuiteSpec, load_spec
 
-Report = Callable[[str, str], None]
+if TYPE_CHECKING:
+    from vsbench.training.progress import TrainProgress
+
+# report(cell_id, stage): a stage name ("train", "evaluate", ...), or a running training's
+# progress (a ``TrainProgress``, whose text reads as its stage where an executor passes text).
+Report = Callable[[str, "str | TrainProgress"], None]
 
 
 @dataclass(frozen=True)
@@ -102,6 +107,20 @@ def cell_config(spec: SuiteSpec, profile: Profile, cell: CellSpec) -> dict[str, 
             role: spec.datasets[name].model_dump() for role, name in roles.items() if name
         },
     }
+
+
+def cell_key(spec: SuiteSpec, profile: Profile, cell: CellSpec, data_hashes: dict[str, str]) -> str:
+    """The content key a cell's result is stored under: its config, its data's bytes (the
+    hash per role), the vsbench version and the code of the plugins it runs."""
+    code = {name: provenance.plugin_code(name) for name in plugins_used(spec, cell)}
+    return cache.content_key(
+        {
+            "config": cell_config(spec, profile, cell),
+            "data": data_hashes,
+            "vsbench": vsbench.__version__,
+            "plugins": code,
+        }
+    )
 
 
 def plugins_used(spec: SuiteSpec, cell: CellSpec) -> list[str]:
@@ -200,8 +219,13 @@ def run_suite(
     address: str | None = None,
     results_root: Path | None = None,
     display: Any = None,
+    estimate: bool = True,
 ) -> SuiteOutcome:
     """Run a suite; finished cells are reused from the cache and a killed run resumes.
+
+    ``estimate``: before the first cell, time a few training batches per encoder design and a
+    few renders on this machine, print the whole run's estimated wall time (one line), and
+    let the display's ETA follow it (``vsbench.suites.estimate``).
 
     A SIGINT or SIGTERM (inside ``vsbench.interrupts.raise_on_signals``, as on the command
     line) raises ``Interrupted`` naming the cells it stopped; they have no result, so the next
@@ -223,36 +247,48 @@ def run_suite(
     folder = cache.ensure_writable(results_folder(root, spec.name, profile.name), "results")
     write_json_atomic(folder / "suite.json", spec.model_dump(mode="json"))
 
-    display = display or Display(spec.name, profile.name, len(spec.all_cells()))
+    jobs_at_once = jobs if executor_name == "local" else 1
+    display = display or Display(spec.name, profile.name, len(spec.all_cells()), jobs=jobs_at_once)
     outcome = SuiteOutcome(spec, profile, folder)
     running: dict[str, str] = {}  # what runs now, for the message of an interrupt
 
-    def report(cell_id: str, stage: str) -> None:
-        running[cell_id] = f"cell {cell_id} was {STAGE_WORDS.get(stage, f'at stage {stage}')}"
-        display.stage(cell_id, stage)
+    def report(cell_id: str, stage: str | TrainProgress) -> None:
+        if isinstance(stage, str):
+            words = STAGE_WORDS.get(stage, f"at stage {stage}")
+            running[cell_id] = f"cell {cell_id} was {words}"
+            display.stage(cell_id, stage)
+        else:
+            display.progress(cell_id, stage)
 
     with display, _naming_interrupts(running):
+        if estimate:
+            from vsbench.suites.estimate import estimate_run
+
+            running["estimate"] = "the run's time was being estimated"
+            try:
+                estimated = estimate_run(spec, profile, status=display.status)
+            except Exception as exc:  # an estimate that fails must not stop the run
+                interrupts.raise_if_received()
+                display.status("")
+                display.note(f"vsbench: no estimate of the run's time: {type(exc).__name__}: {exc}")
+            else:
+                display.set_estimate(estimated)
+                display.note(estimated.line())
+            running.clear()
         ready = {}
         for name, dataset in spec.datasets.items():
             if any(name in (c.train, c.val, c.test) for c in spec.all_cells()):
                 display.stage("data", f"dataset {name}")
                 running["data"] = f"dataset {name} was being prepared"
                 ready[name] = datasets.ensure(dataset, profile)
+        display.finished_data()
         running.clear()
         pending = []
         for cell in spec.all_cells():
             config = cell_config(spec, profile, cell)
             roles = {r: getattr(cell, r) for r in ("train", "val", "test") if getattr(cell, r)}
             data_hashes = {role: ready[name].data_hash for role, name in roles.items()}
-            code = {name: provenance.plugin_code(name) for name in plugins_used(spec, cell)}
-            key = cache.content_key(
-                {
-                    "config": config,
-                    "data": data_hashes,
-                    "vsbench": vsbench.__version__,
-                    "plugins": code,
-                }
-            )
+            key = cell_key(spec, profile, cell, data_hashes)
             cell_folder = cache.cells_dir() / key
             finished = cell_folder / "result.json"
             if finished.exists():

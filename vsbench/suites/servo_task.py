@@ -4,13 +4,17 @@ A servo cell names its method and what it runs on in ``params``:
 
 - ``method``: a registered method (``oracle``, ``lsd_only``, ...);
 - ``scenarios``: start-offset presets to servo from (default ``[proximal, distal]``);
+- ``episodes``: episodes per scenario (default: the profile's);
 - ``data``: the training sets the method needs beyond the cell's ``train`` set (which is its
   ``lsd`` data), each a suite dataset mapping, e.g. ``{ssd: {preset: ssd, seed: 1}}``;
   generated through the data cache at the profile's training size;
-- ``fit``: training-profile overrides for the method's recipe; ``options``: policy options;
+- ``fit``: fit settings laid over the cell's recipe (``recipe:``, default ``vsbench``), e.g.
+  ``epochs`` or ``swap_fraction``; ``options``: policy options laid over the recipe's;
 - ``servo``: servo settings (``gain``, ``dt``, ``max_linear``, ``max_angular``, ...).
 
-The profile gives the image size, the training schedule, the episodes and the steps. Metrics:
+The method servos in the scene its training set was rendered in, with that set's
+randomization (the extra ``data`` sets take it too unless they name their own). The profile
+gives the image size, the training schedule, the episodes and the steps. Metrics:
 ``size_mb`` (MiB of saved weights), and per scenario ``<scenario>_pe`` / ``_re`` (mean ± std of
 the final errors), ``_pe_median``, ``_converged`` (convergence rate) and ``_closer`` (the share
 of episodes that ended closer to the goal than they started).
@@ -30,7 +34,7 @@ if TYPE_CHECKING:
     from vsbench.suites.spec import CellSpec
     from vsbench.suites.tasks import Outcome, Stage
 
-PARAMS = ("method", "scenarios", "data", "fit", "options", "servo")
+PARAMS = ("method", "scenarios", "episodes", "data", "fit", "options", "servo")
 DEFAULT_SCENARIOS = ("proximal", "distal")
 PLOTTED_EPISODES = 2
 SERVO_SCENE = "tabletop"  # the scene every servo cell runs in
@@ -51,17 +55,21 @@ def _params(cell: CellSpec, profile: str | None = None) -> dict[str, Any]:
 
 def check_servo(cell: CellSpec) -> list[str]:
     """Every problem with a servo cell's names, without running anything."""
-    from vsbench import plugins
+    from vsbench import plugins, recipes
     from vsbench.methods import check_policy_options
     from vsbench.offsets import preset_ranges
     from vsbench.servo.control import ServoSettings
     from vsbench.suites.spec import SuiteDataset
 
     try:
-        for profile in cell.profile_params:
-            _params(cell, profile)
         params = _params(cell)
         method = plugins.get("method", params["method"]).obj
+        for profile in [None, *cell.profile_params]:
+            merged = _params(cell, profile)
+            recipes.resolve(method, cell.recipe, merged.get("fit"), merged.get("options"))
+            episodes = merged.get("episodes", 1)
+            if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+                raise UsageError(f"params.episodes must be a positive integer, got {episodes!r}")
         check_policy_options(method, params.get("options", {}))
         for scenario in params.get("scenarios", DEFAULT_SCENARIOS):
             preset_ranges(scenario)
@@ -82,7 +90,10 @@ def _training_data(prepared: PreparedCell, method: Any, params: dict[str, Any]) 
     data: dict[str, Path] = {}
     for role in method.datasets:
         if role in params.get("data", {}):
-            spec = SuiteDataset(**{"role": "train", **params["data"][role]})
+            randomization = _scene_randomization(prepared)
+            spec = SuiteDataset(
+                **{"role": "train", "randomization": randomization, **params["data"][role]}
+            )
             data[role] = datasets.ensure(spec, prepared.profile).path
         elif role == "lsd":
             data[role] = prepared.datasets["train"]
@@ -92,6 +103,12 @@ def _training_data(prepared: PreparedCell, method: Any, params: dict[str, Any]) 
                 f"(add params.data.{role})"
             )
     return data
+
+
+def _scene_randomization(prepared: PreparedCell) -> dict[str, Any]:
+    """The randomization of the cell's training set, which the servo scene also takes."""
+    train = prepared.config.get("datasets", {}).get("train") or {}
+    return dict(train.get("randomization") or {})
 
 
 def _scenario_metrics(name: str, summary: dict[str, Any]) -> dict[str, MetricValue]:
@@ -108,11 +125,12 @@ def _scenario_metrics(name: str, summary: dict[str, Any]) -> dict[str, MetricVal
 
 def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
     """Fit the cell's method, servo it from every scenario, and score the episodes."""
-    from vsbench import plugins
+    from vsbench import plugins, recipes
     from vsbench.atomic import write_json_atomic
     from vsbench.methods import weights_bytes
     from vsbench.servo.control import ServoSettings
     from vsbench.servo.plots import plot_run
+    from vsbench.servo.render_pool import default_workers
     from vsbench.servo.runner import run_episodes
 
     cell, profile = prepared.cell, prepared.profile
@@ -123,7 +141,10 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
     if artifact.exists():  # what a killed attempt left behind
         shutil.rmtree(artifact)
     stage("train")
-    fit_settings: dict[str, Any] = dict(params.get("fit", {}))
+    recipe = cell.recipe or recipes.DEFAULT_RECIPE
+    fit_settings, options = recipes.resolve(
+        type(method), recipe, params.get("fit"), params.get("options")
+    )
     if cell.encoder:
         fit_settings["encoder"] = cell.encoder
     method.fit(
@@ -133,21 +154,25 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
         seed=cell.seed,
         **fit_settings,
     )
-    policy = method.policy(artifact, **params.get("options", {}))
+    policy = method.policy(artifact, **options)
     scene_cls = plugins.get("scene", SERVO_SCENE).obj
+    randomization = _scene_randomization(prepared)
     metrics = {"size_mb": MetricValue(value=weights_bytes(artifact) / 2**20)}
     runs: dict[str, Any] = {}
     for scenario in params.get("scenarios", DEFAULT_SCENARIOS):
         stage(f"servo {scenario}")
-        with scene_cls(seed=cell.seed, size=policy.image_size or profile.image_size) as scene:
+        size = policy.image_size or profile.image_size
+        with scene_cls(seed=cell.seed, randomization=randomization, size=size) as scene:
             run = run_episodes(
                 scene,
                 policy,
                 scenario,
-                profile.episodes,
+                int(params.get("episodes", profile.episodes)),
                 settings,
                 seed=cell.seed,
                 method=method.name,
+                # The images, and so the run, are the same for any number of render workers.
+                workers=default_workers(),
             )
         write_json_atomic(prepared.folder / f"servo-{scenario}.json", run.to_dict(traces=True))
         plot_run(run.episodes, prepared.folder / "plots" / scenario, cell.id, PLOTTED_EPISODES)
@@ -155,6 +180,7 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
         runs[scenario] = {"wall_s": run.wall_s, "steps_per_s": run.steps_per_s}
     provenance = {
         "method": method.name,
+        "recipe": {"name": recipe, "fit": fit_settings, "policy": options},
         "artifact": str(artifact),
         "policy": policy.describe(),
         "servo": settings.to_dict(),

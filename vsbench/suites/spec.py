@@ -35,6 +35,8 @@ class CellSpec(Strict):
     task: str = "regression"
     encoder: str | None = None
     loss: str = "mse"
+    # The recipe of a servo cell's method (``vsbench.recipes``; None: ``vsbench``).
+    recipe: str | None = None
     train: str = "train"
     val: str | None = "val"
     test: str | None = "test"  # servo cells score in closed loop and need none

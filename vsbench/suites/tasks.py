@@ -22,28 +22,52 @@ Outcome = tuple[dict[str, MetricValue], dict[str, Any]]
 
 
 def _offline_metrics(
-    rl: float, median_t_m: float, median_r_rad: float, n: int
+    rl: float,
+    median_t_m: float,
+    median_r_rad: float,
+    n: int,
+    *,
+    rl_ci: tuple[float, float] | None = None,
+    rl_shuffled: float | None = None,
+    rl_shuffled_ci: tuple[float, float] | None = None,
 ) -> dict[str, MetricValue]:
+    def with_interval(value: float | None, ci: tuple[float, float] | None) -> MetricValue:
+        low, high = ci if ci is not None else (None, None)
+        return MetricValue(value=value, n=n, ci_low=low, ci_high=high)
+
     return {
-        "rl": MetricValue(value=rl, n=n),
+        "rl": with_interval(rl, rl_ci),
+        "rl_shuffled": with_interval(rl_shuffled, rl_shuffled_ci),
         "median_t": MetricValue(value=median_t_m, n=n),
         "median_r": MetricValue(value=median_r_rad, n=n),
     }
 
 
 def run_constant(prepared: PreparedCell, stage: Stage) -> Outcome:
-    """Always predict the training set's mean label: what a model that learned nothing scores."""
+    """Always predict the training set's mean label: what a model that learned nothing scores.
+
+    It reads no image, so shuffling the reference images changes nothing: its ``rl_shuffled``
+    is its ``rl``, interval included."""
     import numpy as np
 
     from vsbench.data.dataset import load_dataset
-    from vsbench.metrics import constant_predictor_metrics
+    from vsbench.metrics import bootstrap_mean_ci, constant_predictor_metrics, pair_losses
 
     stage("evaluate")
     mean = np.asarray(load_dataset(prepared.datasets["train"]).labels, dtype=np.float64).mean(0)
     test = load_dataset(prepared.datasets["test"])
     scores = constant_predictor_metrics(mean, test.labels)
+    # float32, as constant_predictor_metrics predicts, so that the interval is of that RL.
+    prediction = np.tile(mean.astype(np.float32), (len(test.labels), 1))
+    rl_ci = bootstrap_mean_ci(pair_losses(prediction, test.labels))
     metrics = _offline_metrics(
-        scores["rl"], scores["median_t_m"], scores["median_r_rad"], int(scores["n"])
+        scores["rl"],
+        scores["median_t_m"],
+        scores["median_r_rad"],
+        int(scores["n"]),
+        rl_ci=rl_ci,
+        rl_shuffled=scores["rl"],
+        rl_shuffled_ci=rl_ci,
     )
     metrics["params"] = MetricValue(value=0.0)
     return metrics, {"weights": "none: the training set's mean label", "label_mean": mean.tolist()}
@@ -80,12 +104,20 @@ def run_regression(prepared: PreparedCell, stage: Stage) -> Outcome:
         val_data=prepared.datasets.get("val"),
         seed=cell.seed,
         loss=cell.loss,
-        progress=False,
+        progress=stage,
         **params,
     )
     stage("evaluate")
     scores = evaluate(run, prepared.datasets["test"])
-    metrics = _offline_metrics(scores.rl, scores.median_t_m, scores.median_r_rad, scores.n)
+    metrics = _offline_metrics(
+        scores.rl,
+        scores.median_t_m,
+        scores.median_r_rad,
+        scores.n,
+        rl_ci=scores.rl_ci,
+        rl_shuffled=scores.rl_shuffled,
+        rl_shuffled_ci=scores.rl_shuffled_ci,
+    )
     metrics["params"] = MetricValue(value=float(parameter_count(cell.encoder)))
     metrics["train_time"] = MetricValue(value=trained.wall_s)
     metrics["train_samples"] = MetricValue(value=float(len(train_set) * trained.epochs))
@@ -134,6 +166,11 @@ def check(cell: CellSpec) -> list[str]:
                 problems.append(str(exc))
         if cell.loss not in LOSSES:
             problems.append(f"unknown loss '{cell.loss}' (allowed: {', '.join(LOSSES)})")
+    if cell.recipe is not None and cell.task != "servo":
+        problems.append(
+            f"recipe: only a servo cell's method has recipes (task {cell.task} uses the cell's "
+            "loss and params)"
+        )
     if cell.task == "servo":
         from vsbench.suites.servo_task import check_servo
 

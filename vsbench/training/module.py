@@ -82,8 +82,13 @@ class PoseRegression(pl.LightningModule):
             self.log(f"val_{name}", metrics[name], prog_bar=name == "rl", rank_zero_only=False)
 
     def configure_optimizers(self) -> torch.optim.Optimizer:
-        parameters = [p for p in self.parameters() if p.requires_grad]
-        return make_adam(parameters, lr=self.lr, weight_decay=self.weight_decay)
+        network = [p for p in self.model.parameters() if p.requires_grad]
+        # The loss's own parameters (Eq. 2's ŝᵢ) take no weight decay: see AutoBalanceLoss.
+        balance = [p for p in self.loss_fn.parameters() if p.requires_grad]
+        groups = [{"params": network}]
+        if balance:
+            groups.append({"params": balance, "weight_decay": 0.0})
+        return make_adam(groups, lr=self.lr, weight_decay=self.weight_decay)
 
 
 def make_adam(parameters: Any, lr: float, weight_decay: float) -> torch.optim.Optimizer:
@@ -165,3 +170,90 @@ class Throughput(pl.Callback):
     @property
     def samples_per_s(self) -> float:
         return self.samples / self.seconds if self.seconds > 0 else float("nan")
+
+
+class ReportProgress(pl.Callback):
+    """Calls ``report(TrainProgress)`` as training batches finish, at most every ``every_s``
+    seconds (and at the end of each epoch, and once when training ends), on rank 0 only.
+
+    The ETA counts the training batches left at the speed so far and the validation passes
+    left at the duration of the last one; before a pass has run, a validation batch is taken
+    as a third of a training batch (a forward pass without backward and optimizer step).
+    """
+
+    def __init__(
+        self, report: Any, epochs: int, batches: int, val_batches: int, every_s: float = 0.5
+    ) -> None:
+        self.report = report
+        self.epochs = epochs
+        self.batches = batches
+        self.val_batches = val_batches
+        self.every_s = every_s
+        self.train_seconds = 0.0  # over the timed batches (the first of the fit is not)
+        self.timed_batches = 0
+        self.timed_samples = 0
+        self.val_pass_s: float | None = None
+        self.val_passes = 0
+        self._last: float | None = None
+        self._val_started = 0.0
+        self._reported = 0.0
+        self._position = (1, 0)
+
+    def on_train_epoch_start(self, trainer: pl.Trainer, module: Any) -> None:
+        self._last = time.perf_counter()
+
+    def on_train_batch_end(
+        self, trainer: pl.Trainer, module: Any, outputs: Any, batch: Any, idx: int
+    ) -> None:
+        now = time.perf_counter()
+        first = trainer.current_epoch == 0 and idx == 0
+        if self._last is not None and not first:  # the first batch pays one-off set-up costs
+            self.train_seconds += now - self._last
+            self.timed_batches += 1
+            self.timed_samples += int(batch[2].shape[0])
+        self._last = now
+        self._position = (trainer.current_epoch + 1, idx + 1)
+        if now - self._reported >= self.every_s or idx + 1 == self.batches:
+            self._send(trainer, now)
+
+    def on_validation_epoch_start(self, trainer: pl.Trainer, module: Any) -> None:
+        self._val_started = time.perf_counter()
+
+    def on_validation_epoch_end(self, trainer: pl.Trainer, module: Any) -> None:
+        if not trainer.sanity_checking:
+            self.val_pass_s = time.perf_counter() - self._val_started
+            self.val_passes += 1
+
+    def on_train_end(self, trainer: pl.Trainer, module: Any) -> None:
+        self._send(trainer, time.perf_counter(), done=True)
+
+    def eta_s(self, epoch: int, batch: int) -> float | None:
+        """Seconds of training left after batch ``batch`` of epoch ``epoch``."""
+        if not self.timed_batches:
+            return None
+        per_batch = self.train_seconds / self.timed_batches
+        batches_left = (self.epochs - epoch) * self.batches + (self.batches - batch)
+        val_pass = self.val_pass_s
+        if val_pass is None:
+            val_pass = self.val_batches * per_batch / 3
+        return batches_left * per_batch + max(self.epochs - self.val_passes, 0) * val_pass
+
+    def _send(self, trainer: pl.Trainer, now: float, done: bool = False) -> None:
+        self._reported = now
+        if not trainer.is_global_zero:
+            return
+        from vsbench.training.progress import TrainProgress
+
+        epoch, batch = self._position
+        speed = self.timed_samples / self.train_seconds if self.train_seconds > 0 else None
+        self.report(
+            TrainProgress(
+                epoch=epoch,
+                epochs=self.epochs,
+                batch=batch,
+                batches=self.batches,
+                samples_per_s=speed,
+                eta_s=0.0 if done else self.eta_s(epoch, batch),
+                done=done,
+            )
+        )

@@ -85,13 +85,23 @@ class TrainResult:
 class EvalResult:
     """A trained model scored on a dataset: RL and median errors over ``n`` pairs, the
     constant predictor's on the same pairs, and inference time per pair (at ``batch_size``
-    and at batch 1)."""
+    and at batch 1).
+
+    ``rl_ci``: a 95 % percentile-bootstrap interval ``(low, high)`` of RL over the pairs
+    (``vsbench.metrics.bootstrap_mean_ci``). ``rl_shuffled`` / ``rl_shuffled_ci``: RL and its
+    interval with each pair's reference image replaced by another pair's (a seeded
+    derangement), labels unchanged: near ``rl`` where the model ignores the reference image,
+    far above it where it uses it. None where the dataset has fewer than 2 pairs.
+    """
 
     encoder: str
     checkpoint: str
     data: str
     n: int
     rl: float
+    rl_ci: tuple[float, float]
+    rl_shuffled: float | None
+    rl_shuffled_ci: tuple[float, float] | None
     median_t_m: float
     median_r_rad: float
     constant_rl: float | None
@@ -102,6 +112,7 @@ class EvalResult:
     batch_size: int
     precision: str
     device: str
+    seed: int = 0  # of the derangement and the bootstrap resamples
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)

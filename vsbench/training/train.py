@@ -21,6 +21,7 @@ import contextlib
 import importlib.util
 import signal
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +35,7 @@ from vsbench.profiles import TrainingSchedule, get_profile
 from vsbench.provenance import git_commit, versions
 from vsbench.quiet import library_output
 from vsbench.training.precision import resolve_precision
+from vsbench.training.progress import TrainProgress
 from vsbench.training.results import TRAIN_FILE, EvalResult, TrainResult
 
 
@@ -87,7 +89,7 @@ def train(
     devices: int | str = "auto",
     strategy: str = "auto",
     num_nodes: int = 1,
-    progress: bool = True,
+    progress: bool | Callable[[TrainProgress], None] = True,
     heads: Any = ("pose",),
     make_module: Any = None,
     swap_fraction: float = 0.0,
@@ -117,6 +119,11 @@ def train(
     ``pretrained`` / ``allow_random_init`` default to the schedule's. ``accelerator``,
     ``devices``, ``strategy`` and ``num_nodes`` go to Lightning as they are. Returns the
     record that is also written to ``train.json``.
+
+    ``progress``: True shows Lightning's progress bar and model summary, False nothing; a
+    callable is called with a ``TrainProgress`` (epoch, batch, samples/s, the training's own
+    ETA) as batches finish, at most twice a second, and once more when training ends (the
+    suite display shows these).
     """
     import pytorch_lightning as pl
 
@@ -133,7 +140,12 @@ def train(
         split_train_val,
         subsample,
     )
-    from vsbench.training.module import BestAndFinetune, PoseRegression, Throughput
+    from vsbench.training.module import (
+        BestAndFinetune,
+        PoseRegression,
+        ReportProgress,
+        Throughput,
+    )
 
     started = time.time()
     base = schedule if schedule is not None else get_profile("quick").training
@@ -231,6 +243,11 @@ def train(
     val_loader = make_loader(
         val_set, settings.batch_size, shuffle=False, seed=seed, num_workers=settings.num_workers
     )
+    callbacks: list[Any] = [best, throughput]
+    if callable(progress):
+        epochs = settings.epochs + settings.finetune_epochs
+        callbacks.append(ReportProgress(progress, epochs, len(train_loader), len(val_loader)))
+    show_bar = progress is True
     with library_output(out / "logs" / "lightning.log"):
         trainer = pl.Trainer(
             max_epochs=settings.epochs + settings.finetune_epochs,
@@ -240,12 +257,12 @@ def train(
             num_nodes=num_nodes,
             precision=precision,
             logger=_loggers(out),
-            callbacks=[best, throughput],
+            callbacks=callbacks,
             deterministic="warn",
             num_sanity_val_steps=0,
             enable_checkpointing=False,
-            enable_progress_bar=progress,
-            enable_model_summary=progress,
+            enable_progress_bar=show_bar,
+            enable_model_summary=show_bar,
             log_every_n_steps=1,
             default_root_dir=str(out),
         )
@@ -284,6 +301,23 @@ def _autocast(precision: str, device: torch.device) -> Any:
     return contextlib.nullcontext()
 
 
+class _ShuffledReferences:
+    """``dataset`` with the reference image of pair ``i`` taken from pair ``mapping[i]``; the
+    current image, label and domain stay pair ``i``'s. Reads pairs on demand (no copy)."""
+
+    def __init__(self, dataset: Any, mapping: np.ndarray) -> None:
+        self.dataset = dataset
+        self.mapping = mapping
+
+    def __len__(self) -> int:
+        return len(self.dataset)
+
+    def __getitem__(self, i: int) -> tuple[Any, Any, Any, int]:
+        current, _, label, domain = self.dataset[i]
+        reference = self.dataset[int(self.mapping[i])][1]
+        return current, reference, label, domain
+
+
 def evaluate(
     run: str | Path,
     data: str | Path | Any,
@@ -292,13 +326,23 @@ def evaluate(
     precision: str = "auto",
     device: str = "cpu",
     timing_pairs: int = 20,
+    seed: int = 0,
 ) -> EvalResult:
     """RL, median errors and inference time of the checkpoint in ``run`` on ``data``.
 
     ``run``: a run folder written by ``train`` (its best checkpoint) or a checkpoint path.
-    Also gives the constant predictor's metrics (the training mean label) as the baseline.
+    Also gives the constant predictor's metrics (the training mean label) as the baseline,
+    a 95 % bootstrap interval of RL over the pairs, and RL with shuffled references: every
+    pair scored again with the reference image of another pair (``seed`` draws both the
+    derangement and the bootstrap resamples).
     """
-    from vsbench.metrics import constant_predictor_metrics, pose_metrics
+    from vsbench.metrics import (
+        bootstrap_mean_ci,
+        constant_predictor_metrics,
+        derangement,
+        pair_losses,
+        pose_metrics,
+    )
     from vsbench.models.checkpoint import checkpoint_paths, load_checkpoint
     from vsbench.models.modules import images_to_input
     from vsbench.training.data import make_loader
@@ -315,16 +359,29 @@ def evaluate(
         with _autocast(precision, target):
             return model(current, reference)["pose"].float()
 
-    predictions, labels = [], []
-    seconds = 0.0
-    with library_output(), torch.inference_mode():
-        for current, reference, label, _ in make_loader(dataset, batch_size, shuffle=False, seed=0):
+    def predict_all(pairs: Any) -> tuple[torch.Tensor, torch.Tensor, float]:
+        """Predictions and labels of every pair in order, and the seconds inference took."""
+        predictions, labels = [], []
+        seconds = 0.0
+        for current, reference, label, _ in make_loader(pairs, batch_size, shuffle=False, seed=0):
             start = time.perf_counter()
             predictions.append(predict(current, reference).cpu())
             if target.type == "cuda":
                 torch.cuda.synchronize()
             seconds += time.perf_counter() - start
             labels.append(label)
+        return torch.cat(predictions), torch.cat(labels), seconds
+
+    rl_shuffled: float | None = None
+    rl_shuffled_ci: tuple[float, float] | None = None
+    with library_output(), torch.inference_mode():
+        prediction, label, seconds = predict_all(dataset)
+        if len(dataset) >= 2:
+            # No pair keeps its own reference: a model that reads I* cannot score as before.
+            shuffled = _ShuffledReferences(dataset, derangement(len(dataset), seed))
+            shuffled_prediction, _, _ = predict_all(shuffled)
+            rl_shuffled = pose_metrics(shuffled_prediction, label)["rl"]
+            rl_shuffled_ci = bootstrap_mean_ci(pair_losses(shuffled_prediction, label), seed=seed)
         single = []
         for i in range(min(timing_pairs, len(dataset)) + 1):
             current, reference = (
@@ -336,7 +393,6 @@ def evaluate(
                 torch.cuda.synchronize()
             if i:  # the first call pays one-off setup costs
                 single.append(time.perf_counter() - start)
-    prediction, label = torch.cat(predictions), torch.cat(labels)
     metrics = pose_metrics(prediction, label)
     constant = constant_predictor_metrics(meta["label_mean"], label) if "label_mean" in meta else {}
     return EvalResult(
@@ -345,6 +401,9 @@ def evaluate(
         data=data_name,
         n=metrics["n"],
         rl=metrics["rl"],
+        rl_ci=bootstrap_mean_ci(pair_losses(prediction, label), seed=seed),
+        rl_shuffled=rl_shuffled,
+        rl_shuffled_ci=rl_shuffled_ci,
         median_t_m=metrics["median_t_m"],
         median_r_rad=metrics["median_r_rad"],
         constant_rl=constant.get("rl"),
@@ -355,4 +414,5 @@ def evaluate(
         batch_size=batch_size,
         precision=precision,
         device=str(target),
+        seed=seed,
     )

@@ -184,7 +184,9 @@ def test_closed_loop_ends_where_the_plain_loop_ends(name: str, artifacts: dict[s
 
     options = {"calibrate_bias": True, "symmetric": True, "precision": "32-true"}
     finals = {}
-    with TabletopScene(size=SIZE) as scene:
+    # Sensor noise is drawn per camera pose: the loops' float rounding (1e-7 m) would draw
+    # other noise and so other estimates. Without it, both loops see the same images.
+    with TabletopScene(size=SIZE, randomization="no_noise") as scene:
         for fast in (False, True):
             policy = _method(name).policy(artifacts[name], fast=fast, **options)
             run = run_episodes(scene, policy, "proximal", 3, ServoSettings(steps=4), seed=0)

@@ -92,8 +92,14 @@ def test_policy_servos_in_closed_loop(name: str, artifacts: dict[str, Path]) -> 
     )
     assert run.scene["size"] == SIZE  # the size the networks were trained at
     for episode in run.episodes:
-        assert episode.steps_run == 3 or episode.diverged
-        assert len(episode.mode) == len(episode.photometric) >= 1
+        # Three steps of 0.1 s cannot take a camera from a proximal start (≤ 0.25 m) to the
+        # 2 m divergence distance with the estimates of a network trained on LSD offsets:
+        # every episode runs its three steps, recording the start and three states.
+        assert not episode.diverged, episode.diverged_reason
+        assert episode.steps_run == 3 and len(episode.pe) == len(episode.re) == 4
+        assert len(episode.mode) == len(episode.photometric) == len(episode.velocity) == 3
+        assert all(np.isfinite(episode.velocity)) and min(episode.velocity) > 0
+        assert episode.pe[1] != episode.pe[0]  # the camera moved
         allowed = {NO_MODE} if name in ("lsd_only", "comb") else {MODE_LSD, MODE_SSD}
         assert set(episode.mode) <= allowed
 
@@ -159,19 +165,6 @@ def test_threshold_calibration_separates_the_training_sets(
     assert policy.describe()["threshold"] == pytest.approx(calibration["threshold"])
 
 
-def test_bias_calibration_zeroes_the_estimate_at_the_goal(artifacts: dict[str, Path]) -> None:
-    from vsbench.api import Observation
-
-    policy = _method("lsd_only").policy(artifacts["lsd_only"], calibrate_bias=True)
-    rng = np.random.default_rng(0)
-    references = rng.integers(0, 255, (2, SIZE, SIZE, 3), dtype=np.uint8)
-    policy.start(references)
-    observation = Observation(
-        references, references, np.arange(2), np.zeros(2), 0, np.zeros((2, 6))
-    )
-    np.testing.assert_allclose(policy.estimate(observation).pose, 0.0, atol=1e-6)
-
-
 def test_missing_training_data_is_named(tmp_path: Path, data: dict[str, Path]) -> None:
     with pytest.raises(UsageError, match="method comb trains on lsd, ssd data; missing: ssd"):
         _method("comb").fit(
@@ -179,29 +172,125 @@ def test_missing_training_data_is_named(tmp_path: Path, data: dict[str, Path]) -
         )
 
 
-def test_symmetric_estimate_averages_the_pair_and_its_swap(artifacts: dict[str, Path]) -> None:
+class FakeNetwork:
+    """A stand-in for ``vsbench_methods.networks.Network`` whose answers are known: every image
+    is one grey level, and the pose answer on a pair is ``answers[(current, reference)]``.
+    ``fast`` takes the optimized path's interface (both orders in one batch)."""
+
+    def __init__(self, answers: dict[tuple[int, int], list[float]], fast: bool) -> None:
+        self.answers = answers
+        self.fast = fast
+        self.heads = {"pose"}
+        self.image_size = SIZE
+        self.run = Path("fake")
+        self.precision = "32-true"
+
+    def start(self, references: np.ndarray) -> None:
+        pass
+
+    def _poses(self, current: np.ndarray, reference: np.ndarray) -> list[list[float]]:
+        keys = zip(current[:, 0, 0, 0], reference[:, 0, 0, 0], strict=True)
+        return [self.answers[(int(c), int(r))] for c, r in keys]
+
+    def outputs(self, current, reference, episodes=None, both_orders=False):  # noqa: ANN001, ANN201
+        poses = self._poses(current, reference)
+        if both_orders:
+            poses += self._poses(reference, current)
+        return {"pose": np.array(poses, dtype=np.float64)}
+
+
+def grey(*levels: int) -> np.ndarray:
+    return np.stack([np.full((SIZE, SIZE, 3), level, dtype=np.uint8) for level in levels])
+
+
+def fake_estimate(answers, calibrate_bias, symmetric, fast, current, reference, episodes):  # noqa: ANN001, ANN201
+    """The SinglePolicy estimate for the active ``episodes`` of a batch whose references are
+    ``reference`` (all episodes); ``current`` holds the active ones' current images."""
+    from vsbench_methods.policies import SinglePolicy
+
     from vsbench.api import Observation
-    from vsbench.geometry import inverse_label
 
-    rng = np.random.default_rng(1)
-    a = rng.integers(0, 255, (3, SIZE, SIZE, 3), dtype=np.uint8)
-    b = rng.integers(0, 255, (3, SIZE, SIZE, 3), dtype=np.uint8)
+    policy = SinglePolicy({"lsd": FakeNetwork(answers, fast)}, calibrate_bias, symmetric)
+    policy.start(reference)
+    episodes = np.asarray(episodes)
+    observation = Observation(
+        current,
+        reference[episodes],
+        episodes,
+        np.zeros(len(episodes)),
+        0,
+        np.zeros((len(episodes), 6)),
+    )
+    estimate = policy.estimate(observation)
+    assert estimate.mode.tolist() == [NO_MODE] * len(episodes)
+    return estimate.pose
 
-    def estimate(symmetric: bool, current: np.ndarray, reference: np.ndarray) -> np.ndarray:
-        policy = _method("lsd_only").policy(
-            artifacts["lsd_only"], calibrate_bias=False, symmetric=symmetric
-        )
-        policy.start(reference)
-        observation = Observation(
-            current, reference, np.arange(3), np.zeros(3), 0, np.zeros((3, 6))
-        )
-        assert policy.describe()["symmetric"] is symmetric
-        return policy.estimate(observation).pose
 
-    expected = 0.5 * (estimate(False, a, b) + inverse_label(estimate(False, b, a)))
-    np.testing.assert_allclose(estimate(True, a, b), expected, atol=1e-9)
-    # Rotations flip exactly with the pair's order.
-    np.testing.assert_allclose(estimate(True, a, b)[:, 3:], -estimate(True, b, a)[:, 3:], atol=1e-9)
+# Episode 0: I* grey 10, I grey 11; episode 1: I* grey 20, I grey 21. The answers on (I, I*)
+# and on the goal pair (I*, I*), whose true pose is zero.
+CALIBRATION = {
+    (11, 10): [0.1, 0.2, -0.05, 0.01, 0.02, 0.03],
+    (10, 10): [0.01, -0.02, 0.03, 0.001, 0.002, -0.003],
+    (21, 20): [-0.3, 0.0, 0.1, 0.0, -0.1, 0.05],
+    (20, 20): [0.05, 0.05, 0.05, -0.01, -0.01, -0.01],
+}
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_bias_calibration_subtracts_each_episodes_goal_answer(fast: bool) -> None:
+    references = grey(10, 20)
+    both = fake_estimate(CALIBRATION, True, False, fast, grey(11, 21), references, [0, 1])
+    np.testing.assert_allclose(
+        both,
+        [[0.09, 0.22, -0.08, 0.009, 0.018, 0.033], [-0.35, -0.05, 0.05, 0.01, -0.09, 0.06]],
+        atol=1e-12,
+    )
+    # With episode 0 gone, episode 1 (now the only row) still gets its own bias.
+    only = fake_estimate(CALIBRATION, True, False, fast, grey(21), references, [1])
+    np.testing.assert_allclose(only, [[-0.35, -0.05, 0.05, 0.01, -0.09, 0.06]], atol=1e-12)
+    # Without calibration the network's answer passes through.
+    raw = fake_estimate(CALIBRATION, False, False, fast, grey(11, 21), references, [0, 1])
+    np.testing.assert_allclose(raw, [CALIBRATION[(11, 10)], CALIBRATION[(21, 20)]], atol=1e-12)
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_symmetric_estimate_of_an_exactly_antisymmetric_network_is_its_answer(fast: bool) -> None:
+    # 0.1 m along c*'s x, turned 90° about the optical axis. The swapped pair's true label is
+    # [−Rᵀ t, −θu] = [(0, 0.1, 0), (0, 0, −π/2)]: Rᵀ turns (0.1, 0, 0) into (0, −0.1, 0).
+    answers = {
+        (11, 10): [0.1, 0.0, 0.0, 0.0, 0.0, np.pi / 2],
+        (10, 11): [0.0, 0.1, 0.0, 0.0, 0.0, -np.pi / 2],
+    }
+    symmetric = fake_estimate(answers, False, True, fast, grey(11), grey(10), [0])
+    np.testing.assert_allclose(symmetric, [answers[(11, 10)]], atol=1e-12)
+
+
+@pytest.mark.parametrize("fast", [False, True])
+def test_symmetric_estimate_cancels_an_error_that_does_not_flip_with_the_order(
+    fast: bool,
+) -> None:
+    # True poses: episode 0 the translation (0.1, −0.2, 0.05), episode 1 the rotation
+    # θu = (0.05, −0.1, 0.2). The network adds the same error in both orders: (0.01, 0.02,
+    # −0.03) m and (0.004, −0.002, 0.001) rad. The inverse of the swapped answer flips the sign
+    # of the true part only, so the mean of the two is the true pose.
+    answers = {
+        (11, 10): [0.11, -0.18, 0.02, 0.0, 0.0, 0.0],
+        (10, 11): [-0.09, 0.22, -0.08, 0.0, 0.0, 0.0],
+        (21, 20): [0.0, 0.0, 0.0, 0.054, -0.102, 0.201],
+        (20, 21): [0.0, 0.0, 0.0, -0.046, 0.098, -0.199],
+    }
+    symmetric = fake_estimate(answers, False, True, fast, grey(11, 21), grey(10, 20), [0, 1])
+    np.testing.assert_allclose(
+        symmetric, [[0.1, -0.2, 0.05, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.05, -0.1, 0.2]], atol=1e-12
+    )
+    one_order = fake_estimate(answers, False, False, fast, grey(11, 21), grey(10, 20), [0, 1])
+    np.testing.assert_allclose(one_order, [answers[(11, 10)], answers[(21, 20)]], atol=1e-12)
+
+
+def test_the_symmetric_setting_reaches_the_trained_policy(artifacts: dict[str, Path]) -> None:
+    for symmetric in (False, True):
+        policy = _method("lsd_only").policy(artifacts["lsd_only"], symmetric=symmetric)
+        assert policy.symmetric is symmetric and policy.describe()["symmetric"] is symmetric
 
 
 def test_learned_policies_calibrate_and_symmetrize_by_default(artifacts: dict[str, Path]) -> None:
@@ -211,12 +300,12 @@ def test_learned_policies_calibrate_and_symmetrize_by_default(artifacts: dict[st
 
 
 def test_recipes_train_with_swapped_and_zero_pairs(artifacts: dict[str, Path]) -> None:
-    from vsbench_methods.pose_training import AUGMENTATION
-
+    # Without a recipe named, fit trains as the vsbench recipe says.
     for name, networks in NETWORKS.items():
         for network in networks:
             train = json.loads((artifacts[name] / network / "train.json").read_text())
-            assert train["provenance"]["augmentation"] == AUGMENTATION, (name, network)
+            augmentation = {"swap_fraction": 0.4, "zero_fraction": 0.1}
+            assert train["provenance"]["augmentation"] == augmentation, (name, network)
 
 
 def test_switches_share_the_regressors_and_fine_tune_ssd_from_lsd(

@@ -1,0 +1,145 @@
+"""The run estimate: the pure arithmetic on known numbers, the plan of a suite, the line."""
+
+import pytest
+
+from vsbench.suites import estimate as est
+from vsbench.suites.estimate import (
+    CellWork,
+    DataWork,
+    Design,
+    DesignRates,
+    Rates,
+    RenderRates,
+    RunEstimate,
+    RunPlan,
+    estimate_seconds,
+)
+
+DESIGN = Design("ours_resnet18", batch_size=32, precision="bf16-mixed")
+RATES = Rates(
+    designs={
+        DESIGN: DesignRates(
+            train_batch_s=0.5,
+            eval_sample_s=0.01,
+            build_s=2.0,
+            parameters=100_000_000,  # 400 MB of fp32 weights to write and read
+            single_forward_s=0.1,
+            servo_forward_s=0.02,
+        )
+    },
+    render={"scene": RenderRates(pair_s=0.01, scene_s=1.0)},
+)
+
+
+def test_a_regression_cell_is_its_batches_samples_and_builds():
+    work = CellWork(
+        "ours",
+        "regression",
+        design=DESIGN,
+        epochs=2,
+        train_batches=100,
+        eval_samples=1000,
+        test_samples=2000,
+    )
+    cell = estimate_seconds(RunPlan([work], []), RATES).cells["ours"]
+    checkpoint = 4e8 / est.CHECKPOINT_BYTES_PER_S
+    # 100 steps of 0.5 s (and Lightning's share), 1,000 validation samples of 0.01 s, a build,
+    # two checkpoints...
+    steps = 100 * (0.5 + est.STEP_OVERHEAD_S)
+    assert cell.train_s == pytest.approx(steps + 10 + 2 + 2 * checkpoint + est.CELL_OVERHEAD_S)
+    # ...then 2,000 test samples, a build, a checkpoint read and the single-pair timings.
+    assert cell.after_s == pytest.approx(20 + 2 + checkpoint + est.SINGLE_FORWARDS * 0.1)
+
+
+def test_cached_cells_and_rendered_datasets_are_free():
+    cells = [
+        CellWork("cached", "regression", cached=True, design=DESIGN, train_batches=10**6),
+        CellWork("constant", "constant"),
+    ]
+    data = [DataWork("train", "scene", pairs=0)]
+    estimate = estimate_seconds(RunPlan(cells, data), RATES)
+    assert estimate.cells["cached"].total_s == 0
+    assert estimate.cells["constant"].total_s == est.CONSTANT_CELL_S
+    assert estimate.data == {"train": 0.0}
+    assert estimate.cached == ("cached",)
+
+
+def test_a_dataset_renders_over_its_workers(monkeypatch):
+    monkeypatch.setattr(est.os, "cpu_count", lambda: 2)
+    data = [
+        DataWork("big", "scene", pairs=1000, shards=4, workers=2),
+        DataWork("one_shard", "scene", pairs=100, shards=1, workers=2),
+    ]
+    estimate = estimate_seconds(RunPlan([], data), RATES)
+    # 1,000 pairs of 10 ms on two workers, the manifest's scene and starting the workers.
+    assert estimate.data["big"] == pytest.approx(1000 * 0.01 / 2 + 1.0 + est.WORKER_START_S)
+    # A single shard renders in this process: no workers to start, one more scene.
+    assert estimate.data["one_shard"] == pytest.approx(100 * 0.01 + 2 * 1.0)
+    assert estimate.total_s == pytest.approx(sum(estimate.data.values()))
+
+
+def test_a_servo_cell_adds_its_steps_and_extra_data():
+    work = CellWork(
+        "lsd_only",
+        "servo",
+        design=DESIGN,
+        train_batches=10,
+        servo_steps=4000,
+        render_key="scene",
+        render_pairs=500,
+    )
+    cell = estimate_seconds(RunPlan([work], []), RATES).cells["lsd_only"]
+    steps = 10 * (0.5 + est.STEP_OVERHEAD_S)
+    assert cell.train_s == pytest.approx(steps + 2.0 + est.CELL_OVERHEAD_S + 500 * 0.01)
+    # Each step: one render (half a pair) and one forward of both orders; one scene.
+    assert cell.after_s == pytest.approx(4000 * (0.005 + 0.02) + 1.0)
+
+
+def test_the_oracle_servo_cell_only_renders():
+    work = CellWork("oracle", "servo", servo_steps=1000, render_key="scene")
+    cell = estimate_seconds(RunPlan([work], []), RATES).cells["oracle"]
+    assert cell.train_s == 0 and cell.after_s == pytest.approx(1000 * 0.005 + 1.0)
+
+
+@pytest.mark.parametrize(
+    ("seconds", "text"),
+    [(0, "0 s"), (45.4, "45 s"), (89, "89 s"), (2460, "41 min"), (7800, "2 h 10 min")],
+)
+def test_durations_read_as_a_person_would_say_them(seconds, text):
+    assert est.duration(seconds) == text
+
+
+def test_the_line_says_what_is_cached_and_what_was_measured():
+    cells = {"a": est.CellEstimate(600, 60), "b": est.CellEstimate(), "c": est.CellEstimate(1800)}
+    line = RunEstimate(
+        cells, {"train": 0.0, "test": 60.0}, cached=("b",), measured="2 designs", probe_s=12
+    ).line()
+    assert line == (
+        "vsbench: estimated 42 min for 3 cells (1 cached) and 1 dataset to render; "
+        "measured in 12 s: 2 designs"
+    )
+    everything = RunEstimate({"a": est.CellEstimate(), "b": est.CellEstimate()}, {}, ("a", "b"))
+    assert everything.line() == "vsbench: estimated 0 s: all 2 cells cached"
+
+
+def test_the_plan_of_the_smoke_suite(tmp_path, monkeypatch):
+    from vsbench.profiles import get_profile
+    from vsbench.suites.runner import find_suite
+    from vsbench.suites.spec import load_spec
+
+    monkeypatch.setenv("VSBENCH_HOME", str(tmp_path))
+    profile = get_profile("smoke")
+    plan = est.plan_run(load_spec(find_suite("smoke")), profile)
+    assert [(c.cell, c.cached) for c in plan.cells] == [
+        ("constant", False),
+        ("ours_resnet18", False),
+    ]
+    trained = plan.cells[1]
+    t = profile.training
+    epochs = t.epochs + t.finetune_epochs
+    assert trained.train_batches == epochs * -(-profile.pairs["train"] // t.batch_size)
+    assert trained.eval_samples == epochs * profile.pairs["val"]
+    assert trained.test_samples == est.TEST_PASSES * profile.pairs["test"]
+    assert trained.design.batch_size == t.batch_size and not trained.design.frozen_stem
+    assert {d.name: d.pairs for d in plan.data} == profile.pairs  # nothing rendered yet
+    assert len(plan.render_specs) == 1  # one scene size to time for all three

@@ -1,0 +1,89 @@
+"""The servo_recipe suite: the paper's recipe, then one of vsbench's changes added per row."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from vsbench.suites.spec import load_spec
+
+SUITES = Path(__file__).parents[2] / "suites"
+
+
+def test_each_row_adds_one_change_to_the_paper_recipe() -> None:
+    from vsbench import plugins, recipes
+    from vsbench.suites.servo_task import _params, check_servo
+
+    spec = load_spec(SUITES / "servo_recipe.yaml")
+    cells = spec.all_cells()
+    assert all(check_servo(cell) == [] for cell in cells)
+    method = plugins.get("method", "lsd_only").obj
+    resolved = []
+    for cell in cells:
+        params = _params(cell, "quick")
+        assert params["episodes"] == 100 and params["scenarios"] == ["proximal"]
+        resolved.append(
+            recipes.resolve(method, cell.recipe, params.get("fit"), params.get("options"))
+        )
+    changes = []
+    for (fit_before, options_before), (fit, options) in zip(resolved, resolved[1:], strict=False):
+        changed = {
+            k: v
+            for k, v in {**fit, **options}.items()
+            if {**fit_before, **options_before}.get(k) != v
+        }
+        changes.append(changed)
+    assert changes == [
+        {"calibrate_bias": True},
+        {"symmetric": True},
+        {"swap_fraction": 0.4, "zero_fraction": 0.1},
+        {"epochs": 4},
+        {"loss": "mse"},  # the last row is the vsbench recipe
+    ]
+    assert resolved[0] == (
+        {"loss": "eq1", "swap_fraction": 0.0, "zero_fraction": 0.0},
+        {"calibrate_bias": False, "symmetric": False},
+    )
+    # The paper's setting: a fixed goal.
+    assert spec.datasets["lsd"].randomization == {"goal": False}
+
+
+@pytest.fixture
+def home(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    monkeypatch.setenv("VSBENCH_HOME", str(tmp_path / "home"))
+    return tmp_path / "home"
+
+
+def test_paper_row_trains_and_servos_as_the_paper_says(home: Path, tmp_path: Path) -> None:
+    from vsbench.profiles import get_profile
+    from vsbench.suites import datasets
+    from vsbench.suites.runner import PreparedCell, cell_config
+    from vsbench.suites.servo_task import run_servo
+
+    spec = load_spec(SUITES / "servo_recipe.yaml")
+    profile = get_profile("smoke")
+    cell = next(c for c in spec.all_cells() if c.id == "paper")
+    train = datasets.ensure(spec.datasets["lsd"], profile).path
+    prepared = PreparedCell(
+        "servo_recipe",
+        1,
+        profile,
+        cell,
+        "key",
+        tmp_path,
+        {"train": train},
+        cell_config(spec, profile, cell),
+    )
+    metrics, provenance = run_servo(prepared, lambda stage: None)
+    assert provenance["recipe"]["name"] == "paper"
+    assert provenance["policy"]["calibrate_bias"] is False
+    assert provenance["policy"]["symmetric"] is False
+    trained = json.loads((tmp_path / "artifact" / "lsd" / "train.json").read_text())
+    assert trained["provenance"]["augmentation"] == {"swap_fraction": 0.0, "zero_fraction": 0.0}
+    assert trained["schedule"]["loss"] == "eq1"
+    run = json.loads((tmp_path / "servo-proximal.json").read_text())
+    assert run["scene"]["randomization"]["goal"] is False  # servoed in its training scene
+    assert len(run["episodes"]) == profile.episodes
+    assert metrics["proximal_pe"].n == profile.episodes
