@@ -54,7 +54,18 @@ def write_suite(folder: Path, name: str) -> Path:
 
 
 def command(suite: Path) -> list[str]:
-    return [sys.executable, "-m", "vsbench.cli", "suite", "run", str(suite), "--profile", "smoke"]
+    # No estimate: its probe line would stand before the one line these tests read.
+    return [
+        sys.executable,
+        "-m",
+        "vsbench.cli",
+        "suite",
+        "run",
+        str(suite),
+        "--profile",
+        "smoke",
+        "--no-estimate",
+    ]
 
 
 def _default_sigint() -> None:
