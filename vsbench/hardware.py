@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 import platform
+import time
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -49,3 +51,39 @@ def summary() -> dict[str, Any]:
         "platform": platform.platform(),
         "python": platform.python_version(),
     }
+
+
+@dataclass(frozen=True)
+class CpuSample:
+    """CPU seconds used so far: by the whole machine (every core) and by this process."""
+
+    machine_busy_s: float
+    own_s: float  # this process and the children it waited for
+    wall_s: float  # a monotonic clock
+
+
+def cpu_sample() -> CpuSample | None:
+    """The machine's and this process's CPU seconds now; None where ``/proc/stat`` is not
+    there to read (not Linux)."""
+    try:
+        fields = Path("/proc/stat").read_text().split("\n", 1)[0].split()
+    except OSError:
+        return None
+    # cpu  user nice system idle iowait irq softirq steal ...: all but idle and iowait is busy.
+    ticks = [int(v) for v in fields[1:9]]
+    busy = sum(ticks) - ticks[3] - ticks[4]
+    own = os.times()
+    return CpuSample(
+        machine_busy_s=busy / os.sysconf("SC_CLK_TCK"),
+        own_s=own.user + own.system + own.children_user + own.children_system,
+        wall_s=time.monotonic(),
+    )
+
+
+def cpus_busy_elsewhere(before: CpuSample, after: CpuSample) -> float:
+    """How many CPUs other processes kept busy, on average, between two samples."""
+    wall = after.wall_s - before.wall_s
+    if wall <= 0:
+        return 0.0
+    others = (after.machine_busy_s - before.machine_busy_s) - (after.own_s - before.own_s)
+    return max(others / wall, 0.0)

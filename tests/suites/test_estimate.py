@@ -122,6 +122,21 @@ def test_the_line_says_what_is_cached_and_what_was_measured():
     assert everything.line() == "vsbench: estimated 0 s: all 2 cells cached"
 
 
+def test_the_line_warns_when_other_processes_were_busy_while_it_measured(monkeypatch):
+    monkeypatch.setattr(est.os, "cpu_count", lambda: 2)
+    cells = {"a": est.CellEstimate(600)}
+
+    def line(busy: float | None) -> str:
+        return RunEstimate(cells, {}, measured="1 design", probe_s=3, busy_elsewhere=busy).line()
+
+    quiet = "vsbench: estimated 10 min for 1 cell (0 cached); measured in 3 s: 1 design"
+    assert line(None) == line(0.1) == quiet
+    assert line(1.46) == quiet + (
+        " (other processes kept 1.5 of 2 CPUs busy while it measured: the run takes less if"
+        " they stop)"
+    )
+
+
 def test_the_plan_of_the_smoke_suite(tmp_path, monkeypatch):
     from vsbench.profiles import get_profile
     from vsbench.suites.runner import find_suite

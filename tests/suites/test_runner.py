@@ -1,3 +1,4 @@
+import gc
 import json
 import os
 import signal
@@ -8,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import pytorch_lightning as pl
 
 from vsbench.errors import UsageError
 from vsbench.suites.results import read_result
@@ -63,7 +65,13 @@ def vsbench(*args: str, env: dict[str, str]) -> subprocess.CompletedProcess:
 
 def test_suite_runs_then_reuses_every_cell(env, tmp_path):
     suite = write_suite(tmp_path, TINY)
-    first = run_suite(str(suite), "smoke")
+    gc.disable()  # only what the runner collects itself is collected
+    try:
+        first = run_suite(str(suite), "smoke")
+        # The trained cell's model and trainer are freed when it ends, not cells later.
+        assert not [o for o in gc.get_objects() if isinstance(o, pl.LightningModule)]
+    finally:
+        gc.enable()
     assert [r.cell for r in first.results] == ["constant", "ours_resnet18"]
     assert all(r.status == "ok" for r in first.results)
     assert first.reused == []

@@ -54,6 +54,10 @@ CONSTANT_CELL_S = 0.5
 # the first shards overlap with.
 WORKER_START_S = 1.0
 
+# Other processes busy on this many CPUs or more during the probe slowed what it timed (on a
+# 2-core CPU, one other training made VGG16's batches 2–45× slower): the line says so.
+BUSY_ELSEWHERE_CPUS = 0.25
+
 # The probe: one warm-up batch (it pays one-off allocations and kernel choices), then up to
 # PROBE_BATCHES timed ones, fewer once they took PROBE_BUDGET_S (VGG16 takes about a second a
 # batch on a 2-core CPU; the median of what was timed is the rate).
@@ -175,6 +179,8 @@ class RunEstimate:
     cached: tuple[str, ...] = ()
     measured: str = ""  # what the probe measured, for the printed line
     probe_s: float = 0.0
+    # CPUs that other processes kept busy while the probe ran (None: not known on this OS).
+    busy_elsewhere: float | None = None
 
     @property
     def total_s(self) -> float:
@@ -187,10 +193,16 @@ class RunEstimate:
             return f"vsbench: estimated 0 s: all {n} cells cached"
         data = sum(1 for s in self.data.values() if s > 0)
         rendering = f" and {data} dataset{'s' * (data != 1)} to render" if data else ""
-        text = f"vsbench: estimated {duration(self.total_s)} for {n} cells ({cached} cached)"
+        text = f"vsbench: estimated {duration(self.total_s)} for {n} cell{'s' * (n != 1)}"
+        text += f" ({cached} cached)"
         text += rendering
         if self.measured:
             text += f"; measured in {self.probe_s:.0f} s: {self.measured}"
+        if self.busy_elsewhere is not None and self.busy_elsewhere >= BUSY_ELSEWHERE_CPUS:
+            text += (
+                f" (other processes kept {self.busy_elsewhere:.1f} of {os.cpu_count()} CPUs"
+                " busy while it measured: the run takes less if they stop)"
+            )
         return text
 
 
@@ -636,14 +648,18 @@ def estimate_run(
     spec: SuiteSpec, profile: Profile, status: Callable[[str], None] | None = None
 ) -> RunEstimate:
     """Plan the run, time what it needs on this machine, and estimate its seconds."""
-    started = time.perf_counter()
+    from vsbench.hardware import cpu_sample, cpus_busy_elsewhere
+
+    started, before = time.perf_counter(), cpu_sample()
     plan = plan_run(spec, profile)
     rates, measured = measure(plan, profile, status)
     estimate = estimate_seconds(plan, rates)
+    after = cpu_sample()
     return RunEstimate(
         cells=estimate.cells,
         data=estimate.data,
         cached=estimate.cached,
         measured=measured,
         probe_s=time.perf_counter() - started,
+        busy_elsewhere=cpus_busy_elsewhere(before, after) if before and after else None,
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import time
 import traceback
 from collections.abc import Callable, Iterator
@@ -176,6 +177,11 @@ def execute_cell(prepared: PreparedCell, report: Report) -> CellResult:
             metrics, weights = {}, {}
             status, error = "failed", f"{type(exc).__name__}: {exc}"
             (prepared.folder / "error.txt").write_text(traceback.format_exc())
+        finally:
+            # A trained model, its optimizer state and Lightning's trainer hold each other in
+            # reference cycles, which Python's collector may leave for many cells (VGG16's
+            # cost ~2.5 GB each): free them before the next cell.
+            gc.collect()
     return CellResult(
         **base,
         status=status,

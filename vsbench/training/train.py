@@ -18,6 +18,7 @@ writes ``train.json`` for it.
 from __future__ import annotations
 
 import contextlib
+import gc
 import importlib.util
 import signal
 import time
@@ -148,6 +149,9 @@ def train(
     )
 
     started = time.time()
+    # Earlier trainings in this process (a method may train several networks) leave their
+    # models in reference cycles with their trainers: free them before building another.
+    gc.collect()
     base = schedule if schedule is not None else get_profile("quick").training
     settings = base.with_overrides(**overrides)
     if settings.epochs < 1 or settings.finetune_epochs < 0 or settings.batch_size < 1:
