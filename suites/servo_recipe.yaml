@@ -66,7 +66,8 @@ cells:
       <<: *servo
       options: *corrections
       fit: {swap_fraction: 0.4, zero_fraction: 0.1}
-    # The switching suite's LSD regressor: 4 epochs where the profile gives 2.
+    # The switching suite's LSD regressor: 4 epochs (then the profile's fine-tune epoch) where the
+    # profile gives 1.
     profile_params: {quick: {episodes: 100, fit: {swap_fraction: 0.4, zero_fraction: 0.1, epochs: 4}}}
   - id: vsbench
     task: servo
