@@ -158,3 +158,34 @@ def test_the_plan_of_the_smoke_suite(tmp_path, monkeypatch):
     assert trained.design.batch_size == t.batch_size and not trained.design.frozen_stem
     assert {d.name: d.pairs for d in plan.data} == profile.pairs  # nothing rendered yet
     assert len(plan.render_specs) == 1  # one scene size to time for all three
+
+
+def test_cells_that_share_a_training_pay_for_it_once():
+    def servo(cell: str, training: str) -> CellWork:
+        return CellWork(cell, "servo", design=DESIGN, train_batches=10, training=training)
+
+    plan = RunPlan([servo("a", "lsd"), servo("b", "lsd"), servo("c", "other")], [])
+    cells = estimate_seconds(plan, RATES).cells
+    assert cells["a"].train_s > 0
+    assert cells["b"].train_s == 0.0
+    assert cells["c"].train_s == cells["a"].train_s
+
+
+def test_the_plan_of_servo_recipe_follows_its_recipes_and_episodes(tmp_path, monkeypatch):
+    from vsbench.profiles import get_profile
+    from vsbench.suites.runner import find_suite
+    from vsbench.suites.spec import load_spec
+
+    monkeypatch.setenv("VSBENCH_HOME", str(tmp_path))
+    profile = get_profile("quick")
+    cells = {c.cell: c for c in est.plan_run(load_spec(find_suite("servo_recipe")), profile).cells}
+    # 100 episodes of the profile's steps each, from the cells' profile_params.
+    assert {c.servo_steps for c in cells.values()} == {100 * profile.steps}
+    # The two run-time corrections change the policy, not the training: one training.
+    assert cells["paper"].training == cells["bias_calibration"].training
+    assert cells["paper"].training == cells["symmetric_estimate"].training
+    assert len({c.training for c in cells.values()}) == 4
+    # The longer schedule: 4 epochs and the profile's fine-tune epoch.
+    t = profile.training
+    assert cells["paper"].epochs == t.epochs + t.finetune_epochs
+    assert cells["longer_schedule"].epochs == 4 + t.finetune_epochs

@@ -127,6 +127,9 @@ class CellWork:
     servo_steps: int = 0  # closed-loop steps: scenarios × episodes × steps
     render_key: str | None = None  # the scene size its servo steps and extra data render at
     render_pairs: int = 0  # pairs of its own extra datasets still to render
+    # What its fit trains (method, encoder, data and fit settings): cells of one run with the
+    # same training pay for it once, as the builtin methods share such trainings.
+    training: str | None = None
 
 
 @dataclass(frozen=True)
@@ -229,7 +232,8 @@ def estimate_seconds(plan: RunPlan, rates: Rates) -> RunEstimate:
       each epoch, then building it again, reading the checkpoint and ``SINGLE_FORWARDS``
       single-pair forwards to score, and ``CELL_OVERHEAD_S``;
     - a servo cell: the same for its fit, plus each closed-loop step (one render and one
-      forward of two pairs) and its extra datasets' pairs;
+      forward of two pairs) and its extra datasets' pairs; a fit whose ``training`` an earlier
+      cell of the plan has is not counted again;
     - a cached cell, or a dataset already rendered: nothing.
     """
     data: dict[str, float] = {}
@@ -243,6 +247,7 @@ def estimate_seconds(plan: RunPlan, rates: Rates) -> RunEstimate:
         data[work.name] = work.pairs * render.pair_s / parallel + start
 
     cells: dict[str, CellEstimate] = {}
+    trained: set[str] = set()
     for work in plan.cells:
         if work.cached:
             cells[work.cell] = CellEstimate()
@@ -252,7 +257,10 @@ def estimate_seconds(plan: RunPlan, rates: Rates) -> RunEstimate:
             continue
         train_s = after_s = 0.0
         design = rates.designs.get(work.design) if work.design is not None else None
-        if design is not None and work.train_batches:
+        shared = work.training is not None and work.training in trained
+        if work.training is not None:
+            trained.add(work.training)
+        if design is not None and work.train_batches and not shared:
             train_s = (
                 work.train_batches * (design.train_batch_s + STEP_OVERHEAD_S)
                 + work.eval_samples * design.eval_sample_s
@@ -397,14 +405,15 @@ def _regression_work(spec: SuiteSpec, profile: Profile, cell: CellSpec, cached: 
 def _servo_work(
     spec: SuiteSpec, profile: Profile, cell: CellSpec, cached: bool
 ) -> tuple[CellWork, dict[str, Any]]:
-    """A servo cell, coarsely: its fit as one network trained for ``fit.epochs`` (or the
-    profile's) on every training set its method names, at the profile's pair count each (a
-    method that trains several networks, or sets other epochs per network, costs more than
-    this says; the display's scaling by finished cells absorbs part of that); then
-    scenarios × episodes × steps closed-loop steps of one render and one forward each."""
+    """A servo cell, coarsely: its fit (the cell's recipe with its ``fit`` laid over it) as one
+    network trained for ``epochs`` (or the profile's) on every training set its method names,
+    at the profile's pair count each (a method that trains several networks, or sets other
+    epochs per network, costs more than this says; the display's scaling by finished cells
+    absorbs part of that); then scenarios × episodes × steps closed-loop steps of one render
+    and one forward each, in the training set's randomization."""
     import inspect
 
-    from vsbench import plugins
+    from vsbench import plugins, recipes
     from vsbench.data.generate import make_spec
     from vsbench.suites.datasets import generation_spec
     from vsbench.suites.servo_task import DEFAULT_SCENARIOS, SERVO_SCENE, _params
@@ -413,7 +422,7 @@ def _servo_work(
 
     params = _params(cell, profile.name)
     method = plugins.get("method", params["method"]).obj
-    fit = dict(params.get("fit", {}))
+    fit, _ = recipes.resolve(method, cell.recipe, params.get("fit"), params.get("options"))
     schedule = profile.training
     roles = tuple(getattr(method, "datasets", ()))
     encoder = cell.encoder
@@ -445,13 +454,26 @@ def _servo_work(
         extra_pairs += left
         if left:
             specs[render_key(gen.scene, gen.size, gen.randomization.to_dict())] = gen
-    # The servo scene renders one image a step, at the profile's size, not randomized.
+    # The servo scene renders one image a step, at the profile's size, randomized as the
+    # cell's training set is.
+    train = spec.datasets[cell.train] if cell.train else None
     servo_spec = make_spec(
-        scene=SERVO_SCENE, n=PROBE_WARM_PAIRS + PROBE_PAIRS, size=profile.image_size
+        scene=SERVO_SCENE,
+        n=PROBE_WARM_PAIRS + PROBE_PAIRS,
+        size=profile.image_size,
+        randomization=train.randomization if train is not None else None,
     )
     key = render_key(servo_spec.scene, servo_spec.size, servo_spec.randomization.to_dict())
     specs.setdefault(key, servo_spec)
     scenarios = len(params.get("scenarios", DEFAULT_SCENARIOS))
+    episodes = int(params.get("episodes", profile.episodes))
+    training = {
+        "method": params["method"],
+        "encoder": encoder,
+        "fit": fit,
+        "train": train.model_dump() if train is not None else None,
+        "data": params.get("data", {}),
+    }
     work = CellWork(
         cell=cell.id,
         task=cell.task,
@@ -460,9 +482,10 @@ def _servo_work(
         epochs=epochs,
         train_batches=train_batches,
         eval_samples=eval_samples,
-        servo_steps=scenarios * profile.episodes * profile.steps,
+        servo_steps=scenarios * episodes * profile.steps,
         render_key=key,
         render_pairs=extra_pairs,
+        training=json.dumps(training, sort_keys=True, default=str) if design else None,
     )
     return work, specs
 
