@@ -37,6 +37,7 @@ BUILTIN_PLUGIN_MODULES = (
     "vsbench_builtin",
     "vsbench_backbones",
     "vsbench_methods",
+    "vsbench_maml",
     "vsbench_mujoco",
     "vsbench_suites",
 )
@@ -546,7 +547,13 @@ def test_the_errors_the_guide_shows(
 # --------------------------------------------------------------------------- docs/architecture.md
 
 ROOT = DOCS.parent
-PLUGIN_PACKAGES = ("vsbench_builtin", "vsbench_backbones", "vsbench_methods", "vsbench_mujoco")
+PLUGIN_PACKAGES = (
+    "vsbench_builtin",
+    "vsbench_backbones",
+    "vsbench_methods",
+    "vsbench_maml",
+    "vsbench_mujoco",
+)
 
 
 def imported_modules(code: str, package: str) -> set[str]:
