@@ -189,3 +189,34 @@ def test_the_plan_of_servo_recipe_follows_its_recipes_and_episodes(tmp_path, mon
     t = profile.training
     assert cells["paper"].epochs == t.epochs + t.finetune_epochs
     assert cells["longer_schedule"].epochs == 4 + t.finetune_epochs
+
+
+class _Clock:
+    """perf_counter for the probe: each step advances it by the next of ``durations``."""
+
+    def __init__(self, durations: list[float]) -> None:
+        self.now, self.durations, self.calls = 0.0, list(durations), 0
+
+    def perf_counter(self) -> float:
+        return self.now
+
+    def step(self) -> None:
+        self.now += self.durations[self.calls]
+        self.calls += 1
+
+
+def test_probe_skips_its_warm_up_batches_and_times_at_least_the_minimum(monkeypatch) -> None:
+    # A VGG16-like warm-up: the first batches are slow and each already exceeds the budget.
+    clock = _Clock([6.0, 3.7, 3.1, 3.0, 3.0, 3.0])
+    monkeypatch.setattr(est, "time", clock)
+    seconds = est._median_time(clock.step, batches=4, budget_s=2.0, warmup=2, min_batches=2)
+    assert clock.calls == 4  # two untimed, then two timed although the first took the budget
+    assert seconds == pytest.approx(3.05)
+
+
+def test_probe_stops_timing_once_the_budget_is_spent_after_the_minimum(monkeypatch) -> None:
+    clock = _Clock([0.9, 0.5, 0.4, 0.4, 0.4, 0.4, 0.4])
+    monkeypatch.setattr(est, "time", clock)
+    seconds = est._median_time(clock.step, batches=4, budget_s=1.0, warmup=2, min_batches=2)
+    assert clock.calls == 5  # 0.4 + 0.4 < 1.0, so a third timed batch; then 1.2 >= 1.0
+    assert seconds == pytest.approx(0.4)

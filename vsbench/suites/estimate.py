@@ -58,11 +58,15 @@ WORKER_START_S = 1.0
 # 2-core CPU, one other training made VGG16's batches 2–45× slower): the line says so.
 BUSY_ELSEWHERE_CPUS = 0.25
 
-# The probe: one warm-up batch (it pays one-off allocations and kernel choices), then up to
-# PROBE_BATCHES timed ones, fewer once they took PROBE_BUDGET_S (VGG16 takes about a second a
-# batch on a 2-core CPU; the median of what was timed is the rate).
-PROBE_BATCHES = 3
-PROBE_BUDGET_S = 1.5
+# The probe: PROBE_WARMUP_BATCHES untimed training batches (they pay one-off allocations and
+# kernel choices), then PROBE_MIN_BATCHES to PROBE_BATCHES timed ones, fewer once they took
+# PROBE_BUDGET_S; the median of what was timed is the rate. One warm-up batch was too few:
+# VGG16's second and third batches still ran 1.2x (fp32, AVX2) to 3x (bf16, AMX) slower than
+# its steady rate, and with one timed batch the estimate of a VGG16 cell came out 2.7x long.
+PROBE_WARMUP_BATCHES = 2
+PROBE_MIN_BATCHES = 2
+PROBE_BATCHES = 4
+PROBE_BUDGET_S = 2.0
 # Rendered pairs timed per scene size, after PROBE_WARM_PAIRS: the first pairs of a renderer
 # are slower (its first by far).
 PROBE_PAIRS = 12
@@ -525,12 +529,19 @@ def plan_run(spec: SuiteSpec, profile: Profile) -> RunPlan:
 # --------------------------------------------------------------------------- the probe
 
 
-def _median_time(step: Callable[[], None], batches: int, budget_s: float) -> float:
-    """The median seconds of ``step`` over up to ``batches`` timed calls after one warm-up,
-    fewer where they took ``budget_s`` (at least one)."""
-    step()
+def _median_time(
+    step: Callable[[], None],
+    batches: int,
+    budget_s: float,
+    warmup: int = 1,
+    min_batches: int = 1,
+) -> float:
+    """The median seconds of ``step`` over up to ``batches`` timed calls after ``warmup``
+    untimed ones, fewer where they took ``budget_s`` (at least ``min_batches``)."""
+    for _ in range(warmup):
+        step()
     times: list[float] = []
-    while len(times) < batches and (not times or sum(times) < budget_s):
+    while len(times) < batches and (len(times) < min_batches or sum(times) < budget_s):
         started = time.perf_counter()
         step()
         times.append(time.perf_counter() - started)
@@ -585,7 +596,9 @@ def measure_design(design: Design, image_size: int, servo: bool = False) -> Desi
         sync()
 
     module.train()
-    train_batch_s = _median_time(train_step, PROBE_BATCHES, PROBE_BUDGET_S)
+    train_batch_s = _median_time(
+        train_step, PROBE_BATCHES, PROBE_BUDGET_S, PROBE_WARMUP_BATCHES, PROBE_MIN_BATCHES
+    )
 
     def forward(n: int) -> Callable[[], None]:
         def run() -> None:
