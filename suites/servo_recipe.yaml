@@ -1,14 +1,15 @@
 # What each of vsbench's changes to the paper's recipe buys in closed loop: lsd_only as the
 # paper's text describes it (row paper), then each row adds one change to the row above it.
 # Every row servos 100 proximal episodes in the paper's setting, a fixed goal (randomization
-# goal: false).
+# goal: false), its starts drawn uniformly within the proximal limits.
 name: servo_recipe
 description: >-
   lsd_only (ours_resnet18) servoing from proximal start offsets to a fixed goal, from the
   paper's recipe (Eq. 1 loss, pairs as rendered, no run-time corrections) with vsbench's
   changes added one at a time: bias calibration, the symmetric estimate, swapped and zero pairs,
   a longer schedule, and last the reference code's MSE loss (the vsbench recipe).
-version: 1
+# 2: uniform starts and each scenario's own episodes (version 1 drew the datasets' mixture).
+version: 2
 primary_metric: proximal_pe
 paper_source: Raj et al. 2020, Tab. switch2, row LSD only (100 simulated episodes)
 

@@ -1,13 +1,15 @@
-# The paper's switching strategies (Tab. switch2), its five non-MAML rows, beside the oracle:
-# each method trains with its own recipe on the tabletop scene, then servos from proximal and
-# distal start offsets (episodes and steps from the profile: 100 × 200 on `paper`).
+# The paper's switching strategies (Tab. switch2), its six rows, beside the oracle: each
+# method trains with its own recipe on the tabletop scene, then servos from proximal and
+# distal start offsets drawn uniformly within their limits (100 episodes on `quick` and
+# `paper`; the steps from the profile).
 name: switching
 description: >-
   Switching strategies for pose-based visual servoing: one CNN on LSD, one on LSD+SSD, an
-  LSD→SSD switch on the photometric error, a CNN classifier that picks the regressor, and one
-  CNN with an auxiliary domain head; final position and rotation errors after servoing from
+  LSD→SSD switch on the photometric error, a CNN classifier that picks the regressor, one
+  CNN with an auxiliary domain head, and one CNN with three heads trained with MAML; final position and rotation errors after servoing from
   proximal and distal start offsets, beside the oracle (the true pose) as the baseline.
-version: 1
+# 2: meta_switch; 100 quick episodes; uniform starts, each scenario its own episodes.
+version: 2
 primary_metric: proximal_pe
 paper_source: Raj et al. 2020, Tab. switch2 (100 simulated episodes; PE/RE mean, in m/rad)
 
@@ -16,7 +18,13 @@ datasets:
   lsd: {scene: tabletop, preset: lsd, role: train, seed: 0}
 
 cells:
-  - {id: oracle, task: servo, train: lsd, val: null, test: null, params: {method: oracle}}
+  - id: oracle
+    task: servo
+    train: lsd
+    val: null
+    test: null
+    params: {method: oracle}
+    profile_params: {quick: {episodes: 100}}  # the paper's count (the profile gives 20)
   - id: lsd_only
     task: servo
     encoder: ours_resnet18
@@ -27,7 +35,7 @@ cells:
     # 2 epochs learned the pose offline but servoed to a median 3 cm; the LSD regressor (shared
     # by lsd_only and both switches) gets 4 (docs/servo.md, measured on tabletop v1), then the
     # quick profile's fine-tune epoch at lr 1e-5 (added after the published run).
-    profile_params: {quick: {fit: {epochs: 4}}}
+    profile_params: {quick: {episodes: 100, fit: {epochs: 4}}}
   - id: comb
     task: servo
     encoder: ours_resnet18
@@ -43,7 +51,7 @@ cells:
     # On the quick profile the networks that learn from LSD + SSD see as many samples as the
     # LSD regressor (2 epochs of 24,000 pairs against 4 of 12,000); the SSD regressor of the
     # switches, fine-tuned from the LSD one, and cnn_switch's classifier get one epoch.
-    profile_params: {quick: {fit: {epochs: 2}}}
+    profile_params: {quick: {episodes: 100, fit: {epochs: 2}}}
   - id: vanilla_switch
     task: servo
     encoder: ours_resnet18
@@ -51,7 +59,7 @@ cells:
     val: null
     test: null
     params: {<<: *switching, method: vanilla_switch}
-    profile_params: {quick: {fit: {epochs: 4, ssd_epochs: 1}}}
+    profile_params: {quick: {episodes: 100, fit: {epochs: 4, ssd_epochs: 1}}}
   - id: cnn_switch
     task: servo
     encoder: ours_resnet18
@@ -60,7 +68,9 @@ cells:
     test: null
     params: {<<: *switching, method: cnn_switch}
     profile_params:
-      quick: {fit: {epochs: 4, ssd_epochs: 1, classifier_epochs: 1, classifier_pairs: 6000}}
+      quick:
+        episodes: 100
+        fit: {epochs: 4, ssd_epochs: 1, classifier_epochs: 1, classifier_pairs: 6000}
   - id: implicit_switch
     task: servo
     encoder: ours_resnet18
@@ -68,10 +78,21 @@ cells:
     val: null
     test: null
     params: {<<: *switching, method: implicit_switch}
-    profile_params: {quick: {fit: {epochs: 2}}}
+    profile_params: {quick: {episodes: 100, fit: {epochs: 2}}}
+  - id: meta_switch
+    task: servo
+    encoder: ours_resnet18
+    train: lsd
+    val: null
+    test: null
+    params: {<<: *switching, method: meta_switch}
+    # 2 epochs of meta steps over the smallest task's support half, as comb and implicit_switch
+    # see LSD + SSD for 2 epochs; then each head's fine-tuning for the profile's fine-tune epoch.
+    profile_params: {quick: {episodes: 100, fit: {epochs: 2}}}
 
 metrics:
-  size_mb: {label: model size, direction: down, format: .2f, unit: MB, short: size}
+  # MiB (2^20 bytes) of the saved weights; the paper's sizes below are its "MB".
+  size_mib: {label: model size, direction: down, format: .2f, unit: MiB, short: size}
   proximal_pe: {label: proximal PE, direction: down, format: .3f, unit: m, group: proximal, short: PE}
   proximal_re: {label: proximal RE, direction: down, format: .3f, unit: rad, group: proximal, short: RE}
   proximal_converged: {label: proximal converged, direction: up, format: .0f, scale: 100, unit: "%", group: proximal, short: converged}
@@ -82,7 +103,7 @@ metrics:
   distal_converged: {label: distal converged, direction: up, format: .0f, scale: 100, unit: "%", group: distal, short: converged}
 
 columns:
-  - size_mb
+  - size_mib
   - proximal_pe
   - proximal_re
   - proximal_converged
@@ -95,12 +116,13 @@ columns:
 # distal, beside the model size. Four `mean ± std` columns do not fit one column of a
 # two-column page, so it shows means (the other formats keep the spreads); every column comes
 # with `vsbench leaderboard publish switching --latex-columns all`.
-latex_columns: [size_mb, proximal_pe, proximal_re, distal_pe, distal_re]
+latex_columns: [size_mib, proximal_pe, proximal_re, distal_pe, distal_re]
 latex_spread: false
 
 paper:
-  lsd_only: {size_mb: 64.65, proximal_pe: 0.042, proximal_re: 0.083, distal_pe: 0.079, distal_re: 0.121}
-  comb: {size_mb: 64.65, proximal_pe: 0.024, proximal_re: 0.040, distal_pe: 0.088, distal_re: 0.121}
-  vanilla_switch: {size_mb: 129.30, proximal_pe: 0.039, proximal_re: 0.073, distal_pe: 0.130, distal_re: 0.154}
-  cnn_switch: {size_mb: 177.46, proximal_pe: 0.023, proximal_re: 0.039, distal_pe: 0.031, distal_re: 0.053}
-  implicit_switch: {size_mb: 64.66, proximal_pe: 0.026, proximal_re: 0.044, distal_pe: 0.023, distal_re: 0.042}
+  lsd_only: {size_mib: 64.65, proximal_pe: 0.042, proximal_re: 0.083, distal_pe: 0.079, distal_re: 0.121}
+  comb: {size_mib: 64.65, proximal_pe: 0.024, proximal_re: 0.040, distal_pe: 0.088, distal_re: 0.121}
+  vanilla_switch: {size_mib: 129.30, proximal_pe: 0.039, proximal_re: 0.073, distal_pe: 0.130, distal_re: 0.154}
+  cnn_switch: {size_mib: 177.46, proximal_pe: 0.023, proximal_re: 0.039, distal_pe: 0.031, distal_re: 0.053}
+  implicit_switch: {size_mib: 64.66, proximal_pe: 0.026, proximal_re: 0.044, distal_pe: 0.023, distal_re: 0.042}
+  meta_switch: {size_mib: 81.16, proximal_pe: 0.021, proximal_re: 0.035, distal_pe: 0.023, distal_re: 0.038}

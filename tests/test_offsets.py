@@ -15,6 +15,7 @@ from vsbench.offsets import (
     parse_range,
     resolve_ranges,
     sample_offsets,
+    sample_start_offsets,
 )
 
 # The paper's tables: (X,Y translation, Z translation, X,Y rotation, Z rotation) upper limits.
@@ -112,3 +113,28 @@ def test_unknown_preset_names_the_allowed_ones() -> None:
 
 def test_axes_order() -> None:
     assert AXES == ("tx", "ty", "tz", "rx", "ry", "rz")
+
+
+def test_uniform_starts_fill_the_limits_and_the_mixture_sits_nearer_the_goal() -> None:
+    uniform = sample_start_offsets("proximal", 20000, np.random.default_rng(0))
+    mixture = sample_start_offsets("proximal", 20000, np.random.default_rng(0), "mixture")
+    high = PRESETS["proximal"].array[:, 1]
+    for offsets in (uniform, mixture):
+        assert np.all(np.abs(offsets) <= high)
+    # Uniform in [-h, h]: a quarter of the draws beyond h/2 on each side, per component.
+    np.testing.assert_allclose((uniform > high / 2).mean(axis=0), 0.25, atol=0.01)
+    np.testing.assert_allclose(np.abs(uniform).mean(axis=0), high / 2, rtol=0.02)
+    # Half of the mixture is Gaussian with std at most h/3: its starts are about half as far.
+    uniform_pe = np.median(np.linalg.norm(uniform[:, :3], axis=1))
+    mixture_pe = np.median(np.linalg.norm(mixture[:, :3], axis=1))
+    assert 0.45 < mixture_pe / uniform_pe < 0.65
+    np.testing.assert_array_equal(
+        mixture, sample_offsets("proximal", 20000, np.random.default_rng(0))
+    )
+
+
+def test_an_unknown_start_distribution_names_the_allowed_ones() -> None:
+    with pytest.raises(
+        UsageError, match=r"unknown start distribution 'gauss' \(allowed: uniform, mixture\)"
+    ):
+        sample_start_offsets("proximal", 3, np.random.default_rng(0), "gauss")

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from vsbench.errors import UsageError, unknown_choice
 
@@ -148,6 +148,37 @@ def sample_offsets(
     std = rng.uniform(0.0, 1.0, size=(n, 6)) * half / 3
     gaussian_draws = np.clip(centre + std * rng.standard_normal((n, 6)), low, high)
     return np.where(gaussian[:, None], gaussian_draws, uniform_draws)
+
+
+START_DISTRIBUTIONS = ("uniform", "mixture")
+
+
+def check_start_distribution(distribution: Any) -> str:
+    """``distribution`` if it names a start distribution; a one-line error otherwise."""
+    if distribution not in START_DISTRIBUTIONS:
+        raise UsageError(
+            f"unknown start distribution {distribution!r} "
+            f"(allowed: {', '.join(START_DISTRIBUTIONS)})"
+        )
+    return distribution
+
+
+def sample_start_offsets(
+    preset_or_ranges: str | OffsetRanges | Mapping[str, tuple[float, float]] | np.ndarray,
+    n: int,
+    rng: np.random.Generator,
+    distribution: str = "uniform",
+) -> np.ndarray:
+    """``(n, 6)`` servo start offsets: ``uniform`` within the limits, per component, as the
+    paper's servo protocol draws its initial poses "between the limits"; or ``mixture``, the
+    datasets' draw (``sample_offsets``), whose Gaussian half sits near the goal and so gives
+    starts about half as far from it."""
+    if check_start_distribution(distribution) == "mixture":
+        return sample_offsets(preset_or_ranges, n, rng)
+    if n < 0:
+        raise UsageError(f"number of offsets must be >= 0, got {n}")
+    limits = resolve_ranges(preset_or_ranges).array
+    return rng.uniform(limits[:, 0], limits[:, 1], size=(n, 6))
 
 
 def offset_pose(nominal: np.ndarray, offset: np.ndarray) -> np.ndarray:

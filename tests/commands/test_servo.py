@@ -53,8 +53,20 @@ def test_workers_do_not_change_the_run(tmp_path: Path) -> None:
 def test_text_summary(capsys: pytest.CaptureFixture[str]) -> None:
     assert servo_main([*BASE, "--scenario", "distal", "--gain", "2"]) == 0
     text = capsys.readouterr().out
-    assert "method oracle, scenario distal, 2 episodes × 4 steps, λ 2" in text
-    assert "final PE" in text and "converged" in text
+    assert "method oracle, scenario distal (uniform starts), 2 episodes × 4 steps, λ 2" in text
+    assert (
+        "final PE" in text and "mean 95 % CI [" in text and "converged 0% (95 % CI 0%–0%)" in text
+    )
+
+
+def test_mixture_starts_are_nearer_than_uniform_ones(capsys: pytest.CaptureFixture[str]) -> None:
+    starts = {}
+    for kind in ("uniform", "mixture"):
+        assert servo_main([*BASE, "--episodes", "8", "--starts", kind, "--json"]) == 0
+        shown = json.loads(capsys.readouterr().out)
+        assert shown["starts"] == kind
+        starts[kind] = shown["summary"]["start_pe"]["median"]
+    assert starts["mixture"] < starts["uniform"]
 
 
 def test_custom_ranges(capsys: pytest.CaptureFixture[str]) -> None:
@@ -77,6 +89,7 @@ def test_custom_ranges(capsys: pytest.CaptureFixture[str]) -> None:
         (["--checkpoint", "/nonexistent/run"], "checkpoint /nonexistent/run does not exist"),
         (["--workers", "0"], "--workers must be a positive integer, got '0'"),
         (["--workers", "-3"], "--workers must be a positive integer, got '-3'"),
+        (["--starts", "gauss"], "argument --starts: invalid choice: 'gauss'"),
     ],
 )
 def test_bad_input_is_one_line_with_exit_code_2(

@@ -63,3 +63,25 @@ def test_summary_aggregates() -> None:
     assert summary["final_pe"]["median"] == pytest.approx(0.1505)
     assert summary["convergence_rate"] == 0.5 and summary["divergence_rate"] == 0.5
     assert summary["closer_rate"] == 0.5 and summary["median_steps_to_converge"] == 1.0
+
+
+def test_summary_bootstraps_the_mean_pe_and_the_convergence_rate_with_a_fixed_seed() -> None:
+    rng = np.random.default_rng(5)
+    episodes = []
+    for final in rng.uniform(0.0, 0.04, size=60):
+        episode = _episode([0.1, float(final)], [0.1, 0.001])
+        episode.finish(0.01, 0.0175)
+        episodes.append(episode)
+    summary = summarize(episodes)
+    finals = np.array([e.final_pe for e in episodes])
+    low, high = summary["final_pe_ci"]
+    # The interval brackets the mean, is about ±1.96 standard errors wide, and repeats.
+    assert low < finals.mean() < high
+    standard_error = finals.std(ddof=1) / np.sqrt(len(finals))
+    assert high - low == pytest.approx(2 * 1.96 * standard_error, rel=0.2)
+    assert summarize(episodes)["final_pe_ci"] == [low, high]
+    rate = summary["convergence_rate"]
+    rate_low, rate_high = summary["convergence_rate_ci"]
+    assert 0.0 < rate < 1.0 and rate_low < rate < rate_high
+    binomial_error = np.sqrt(rate * (1 - rate) / len(finals))
+    assert rate_high - rate_low == pytest.approx(2 * 1.96 * binomial_error, rel=0.25)

@@ -9,6 +9,7 @@ import pytest
 
 from vsbench.errors import UsageError
 from vsbench.methods import MODE_LSD, NO_MODE, Estimate, Observation, Policy
+from vsbench.offsets import PRESETS
 from vsbench.scenes import Scene
 from vsbench.servo.control import ServoSettings
 from vsbench.servo.runner import run_episodes, start_offsets
@@ -90,6 +91,7 @@ def test_episodes_start_at_scenario_offsets_from_the_seed(scene: Scene) -> None:
     )
     assert np.all(np.abs(offsets[:, :2]) <= 0.15) and np.all(np.abs(offsets[:, 5]) <= 0.15)
     assert len({e.scene_seed for e in run.episodes}) == 4
+    assert run.starts == "uniform" and run.to_dict()["starts"] == "uniform"
     first = run.episodes[0]
     assert first.photometric[0] > 0 and first.images["reference"].shape == (SIZE, SIZE, 3)
 
@@ -107,3 +109,31 @@ def test_custom_ranges_and_bad_input(scene: Scene) -> None:
 
     with pytest.raises(UsageError, match="trained on 64² images; the scene renders 32²"):
         run_episodes(scene, Sized(), "proximal", 1, ServoSettings(steps=1))
+
+
+def test_each_scenario_draws_its_own_offsets_and_scenes(scene: Scene) -> None:
+    settings = ServoSettings(steps=1)
+    proximal = run_episodes(scene, Recording(), "proximal", 6, settings, seed=3)
+    distal = run_episodes(scene, Recording(), "distal", 6, settings, seed=3)
+    near = np.array([e.start_offset for e in proximal.episodes])
+    far = np.array([e.start_offset for e in distal.episodes])
+    # Not the proximal offsets scaled by the ratio of the limits, and other scenes.
+    ratio = PRESETS["distal"].array[:, 1] / PRESETS["proximal"].array[:, 1]
+    assert not np.allclose(far, near * ratio, atol=1e-3)
+    assert np.corrcoef(far.ravel(), (near * ratio).ravel())[0, 1] < 0.6
+    assert not {e.scene_seed for e in proximal.episodes} & {e.scene_seed for e in distal.episodes}
+    again = run_episodes(scene, Recording(), "distal", 6, settings, seed=3)
+    np.testing.assert_array_equal([e.start_offset for e in again.episodes], far)
+
+
+def test_mixture_starts_and_a_bad_start_distribution(scene: Scene) -> None:
+    settings = ServoSettings(steps=1)
+    run = run_episodes(scene, Recording(), "proximal", 4, settings, seed=7, starts="mixture")
+    np.testing.assert_allclose(
+        [e.start_offset for e in run.episodes], start_offsets("proximal", 4, 7, "mixture")
+    )
+    assert not np.allclose(
+        start_offsets("proximal", 4, 7, "mixture"), start_offsets("proximal", 4, 7)
+    )
+    with pytest.raises(UsageError, match="unknown start distribution 'normal'"):
+        run_episodes(scene, Recording(), "proximal", 1, settings, starts="normal")

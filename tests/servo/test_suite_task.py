@@ -24,16 +24,27 @@ def test_switching_spec_has_the_paper_rows_and_columns() -> None:
 
     spec = load_spec(SUITE)
     ids = [cell.id for cell in spec.all_cells()]
-    assert ids == ["oracle", "lsd_only", "comb", "vanilla_switch", "cnn_switch", "implicit_switch"]
+    assert ids == [
+        "oracle",
+        "lsd_only",
+        "comb",
+        "vanilla_switch",
+        "cnn_switch",
+        "implicit_switch",
+        "meta_switch",
+    ]
+    # The paper's 100 episodes per scenario on the quick profile as on the paper one.
+    assert all(cell.params_for("quick")["episodes"] == 100 for cell in spec.all_cells())
+    assert all("episodes" not in cell.params_for("smoke") for cell in spec.all_cells())
     assert all(cell.task == "servo" for cell in spec.all_cells())
     assert spec.paper["cnn_switch"] == {
-        "size_mb": 177.46,
+        "size_mib": 177.46,
         "proximal_pe": 0.023,
         "proximal_re": 0.039,
         "distal_pe": 0.031,
         "distal_re": 0.053,
     }
-    assert {"size_mb", "proximal_pe", "distal_re", "proximal_converged"} <= set(spec.columns)
+    assert {"size_mib", "proximal_pe", "distal_re", "proximal_converged"} <= set(spec.columns)
     assert all(check_servo(cell) == [] for cell in spec.all_cells())
     comb = spec.all_cells()[2]
     assert comb.params["data"]["ssd"]["preset"] == "ssd" and comb.params["method"] == "comb"
@@ -52,7 +63,7 @@ def test_oracle_cell_runs_and_scores_both_scenarios(tmp_path: Path) -> None:
     stages: list[str] = []
     metrics, provenance = run_servo(prepared_cell(cell, tmp_path, {}), stages.append)
     assert stages == ["train", "servo proximal", "servo distal"]
-    assert metrics["size_mb"].value == 0.0
+    assert metrics["size_mib"].value == 0.0
     for scenario in ("proximal", "distal"):
         run = json.loads((tmp_path / f"servo-{scenario}.json").read_text())
         assert run["settings"]["steps"] == 10 and len(run["episodes"]) == 2
@@ -80,14 +91,39 @@ def test_oracle_cell_runs_and_scores_both_scenarios(tmp_path: Path) -> None:
         assert metrics[f"{scenario}_converged"].value == 0.0
         assert metrics[f"{scenario}_closer"].value == 1.0
         assert (tmp_path / "plots" / scenario / "episode-000.png").is_file()
-    # distal starts are drawn from the same stream as proximal ones, in ranges twice as wide
-    # for the translation: the same episodes at twice the distance.
-    np.testing.assert_allclose(
-        episode_values(tmp_path, "distal", "start_pe"),
-        2 * episode_values(tmp_path, "proximal", "start_pe"),
-        rtol=1e-6,
-    )
+    # Each scenario draws its own episodes: the distal ones are not the proximal ones at
+    # twice the distance (the translation limits' ratio), and they are in other scenes.
+    distal_start = episode_values(tmp_path, "distal", "start_pe")
+    proximal_start = episode_values(tmp_path, "proximal", "start_pe")
+    assert not np.allclose(distal_start, 2 * proximal_start, rtol=1e-2)
+    seeds = [set(episode_values(tmp_path, s, "scene_seed")) for s in ("proximal", "distal")]
+    assert not seeds[0] & seeds[1]
     assert provenance["method"] == "oracle" and provenance["servo"]["steps"] == 10
+    assert provenance["starts"] == "uniform"
+
+
+def test_servo_metrics_carry_bootstrap_intervals_of_the_mean_pe_and_the_rate(
+    tmp_path: Path,
+) -> None:
+    from vsbench.metrics import bootstrap_mean_ci
+    from vsbench.suites.servo_task import run_servo
+    from vsbench.suites.spec import CellSpec
+
+    cell = CellSpec(
+        id="oracle",
+        task="servo",
+        params={"method": "oracle", "scenarios": ["proximal"], "episodes": 6},
+    )
+    metrics, _ = run_servo(prepared_cell(cell, tmp_path, {}), lambda stage: None)
+    final_pe = episode_values(tmp_path, "proximal", "final_pe")
+    pe = metrics["proximal_pe"]
+    assert (pe.ci_low, pe.ci_high) == bootstrap_mean_ci(final_pe)
+    assert pe.ci_low < pe.value < pe.ci_high
+    rate = metrics["proximal_converged"]
+    assert rate.value == 0.0 and (rate.ci_low, rate.ci_high) == (0.0, 0.0)
+    # The interval reaches the results file (and so the board), the other columns have none.
+    dumped = metrics["proximal_pe"].model_dump()
+    assert dumped["ci_low"] == pe.ci_low and "ci_low" not in metrics["proximal_re"].model_dump()
 
 
 def test_the_cells_servo_settings_decide_convergence(tmp_path: Path) -> None:
@@ -126,6 +162,10 @@ def test_bad_servo_cells_are_named() -> None:
     assert "unknown servo param 'scenario'" in problems(method="oracle", scenario="x")[0]
     assert "unknown offset preset 'near'" in problems(method="oracle", scenarios=["near"])[0]
     assert "gain (λ) must be a positive number" in problems(method="oracle", servo={"gain": 0})[0]
+    assert problems(method="oracle", starts="normal") == [
+        "unknown start distribution 'normal' (allowed: uniform, mixture)"
+    ]
+    assert problems(method="oracle", starts="mixture") == []
     assert (
         "does not train on 'ssd'" in problems(method="oracle", data={"ssd": {"preset": "ssd"}})[0]
     )
@@ -167,12 +207,13 @@ def test_paper_table_covers_the_learned_rows_with_consistent_sizes() -> None:
         "vanilla_switch",
         "cnn_switch",
         "implicit_switch",
+        "meta_switch",
     ]
     for row in spec.paper.values():
-        assert set(row) == {"size_mb", "proximal_pe", "proximal_re", "distal_pe", "distal_re"}
+        assert set(row) == {"size_mib", "proximal_pe", "proximal_re", "distal_pe", "distal_re"}
     # The sizes follow the networks each method holds: comb is one network like lsd_only, the
     # vanilla switch two of them, and the CNN switch adds a classifier to those two.
-    size = {name: row["size_mb"] for name, row in spec.paper.items()}
+    size = {name: row["size_mib"] for name, row in spec.paper.items()}
     assert size["comb"] == size["lsd_only"]
     assert size["vanilla_switch"] == pytest.approx(2 * size["lsd_only"])
     assert size["cnn_switch"] > size["vanilla_switch"]

@@ -80,6 +80,7 @@ def cmd_servo(args: argparse.Namespace) -> int:
         options=parse_options(args.option),
         workers=args.workers or default_workers(),
         on_step=recorder,
+        starts=args.starts,
     )
     if args.out:
         from vsbench.atomic import write_json_atomic
@@ -113,15 +114,17 @@ def _print_summary(run: Any, scenario: str) -> None:
         v = s[key]
         return f"{v['mean']:.4g} ± {v['std']:.4g} {unit} (median {v['median']:.4g})"
 
+    pe_low, pe_high = s["final_pe_ci"]
+    rate_low, rate_high = s["convergence_rate_ci"]
     lines = [
-        f"method {run.method}, scenario {scenario}, {s['n']} episodes × "
+        f"method {run.method}, scenario {scenario} ({run.starts} starts), {s['n']} episodes × "
         f"{run.settings.steps} steps, λ {run.settings.gain:g}, dt {run.settings.dt:g}",
         f"  start PE  {stat('start_pe', 'm')}",
-        f"  final PE  {stat('final_pe', 'm')}",
+        f"  final PE  {stat('final_pe', 'm')}, mean 95 % CI [{pe_low:.4g}, {pe_high:.4g}]",
         f"  start RE  {stat('start_re', 'rad')}",
         f"  final RE  {stat('final_re', 'rad')}",
-        f"  converged {s['convergence_rate']:.0%}, diverged {s['divergence_rate']:.0%}, "
-        f"ended closer {s['closer_rate']:.0%}",
+        f"  converged {s['convergence_rate']:.0%} (95 % CI {rate_low:.0%}–{rate_high:.0%}), "
+        f"diverged {s['divergence_rate']:.0%}, ended closer {s['closer_rate']:.0%}",
         f"  {run.steps_per_s:.1f} episode-steps/s, {run.wall_s:.1f} s",
     ]
     sys.stdout.write("\n".join(lines) + "\n")
@@ -129,7 +132,7 @@ def _print_summary(run: Any, scenario: str) -> None:
 
 def add_commands(subparsers: Any) -> None:
     """Add the ``servo`` command to the top-level ``vsbench`` parser."""
-    from vsbench.offsets import PRESETS
+    from vsbench.offsets import PRESETS, START_DISTRIBUTIONS
 
     servo = subparsers.add_parser(
         "servo",
@@ -166,6 +169,13 @@ def add_commands(subparsers: Any) -> None:
     )
     servo.add_argument(
         "--stop-at-convergence", action="store_true", help="drop converged episodes early"
+    )
+    servo.add_argument(
+        "--starts",
+        choices=START_DISTRIBUTIONS,
+        default="uniform",
+        help="start offsets uniform within the scenario's limits (default, the paper's "
+        "protocol) or drawn as the datasets draw them (mixture: half near the goal)",
     )
     servo.add_argument("--seed", type=int, default=0, help="seed of offsets and scenes (0)")
     servo.add_argument(

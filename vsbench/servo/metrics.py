@@ -119,13 +119,24 @@ def _stats(values: list[float]) -> dict[str, float | None]:
 def summarize(episodes: list[Episode]) -> dict[str, Any]:
     """Aggregates over episodes: final PE / RE (mean, std, median), convergence rate,
     divergence rate, the share that ended closer to the goal than they started, and the
-    median steps to converge (over converged episodes) and switch step (over switches)."""
+    median steps to converge (over converged episodes) and switch step (over switches).
+
+    ``final_pe_ci`` and ``convergence_rate_ci``: 95 % percentile-bootstrap intervals of the
+    mean final PE and of the convergence rate over the episodes, seeded
+    (``bootstrap_mean_ci``, seed 0), so the same episodes give the same interval."""
+    from vsbench.metrics import bootstrap_mean_ci
+
     n = len(episodes)
     converged = [e for e in episodes if e.converged]
     switched = [e.switch_step for e in episodes if e.switch_step is not None]
+    final_pe = [e.final_pe for e in episodes]
     return {
         "n": n,
-        "final_pe": _stats([e.final_pe for e in episodes]),
+        "final_pe": _stats(final_pe),
+        "final_pe_ci": list(bootstrap_mean_ci(final_pe)) if n else None,
+        "convergence_rate_ci": (
+            list(bootstrap_mean_ci([float(e.converged) for e in episodes])) if n else None
+        ),
         "final_re": _stats([e.final_re for e in episodes]),
         "start_pe": _stats([e.start_pe for e in episodes]),
         "start_re": _stats([e.start_re for e in episodes]),

@@ -1,10 +1,12 @@
 """The batched servo runner: B episodes in lock-step, one policy call per step.
 
 Episode ``e`` of a run with ``seed`` starts at offset ``e`` of
-``sample_offsets(scenario, B, default_rng(SeedSequence([seed, 3])))`` from the reference pose
-of a scene randomized with ``SeedSequence([seed, 2, e])`` (its goal, where the scene varies it). Datasets draw from
-streams 0 (offsets) and 1 (scenes), so a servo run never repeats the offsets or scenes of a
-dataset with the same seed. Every step
+``sample_start_offsets(scenario, B, default_rng(SeedSequence([seed, 3, k])), starts)`` from the
+reference pose of a scene randomized with ``SeedSequence([seed, 2, k, e])`` (its goal, where the
+scene varies it), where ``k = scenario_stream(name)`` comes from the scenario's name: each
+scenario has its own offsets and scenes (the distal episodes are not the proximal ones scaled
+up). Datasets draw from streams 0 (offsets) and 1 (scenes), so a servo run never repeats the
+offsets or scenes of a dataset with the same seed. Every step
 renders the active episodes' current images, asks the policy for pose estimates once for all of
 them, applies the PBVS law and integrates the camera. Episodes that diverge (a non-finite
 estimate, or the camera far from the goal) or, when asked, converge drop out; the rest go on.
@@ -13,6 +15,7 @@ estimate, or the camera far from the goal) or, when asked, converge drop out; th
 from __future__ import annotations
 
 import time
+import zlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,7 +26,13 @@ import numpy as np
 from vsbench.errors import UsageError
 from vsbench.geometry import relative_pose_label
 from vsbench.methods import Observation, Policy
-from vsbench.offsets import OffsetRanges, offset_pose, resolve_ranges, sample_offsets
+from vsbench.offsets import (
+    OffsetRanges,
+    check_start_distribution,
+    offset_pose,
+    resolve_ranges,
+    sample_start_offsets,
+)
 from vsbench.scenes import Scene
 from vsbench.servo.control import ServoSettings, control_step
 from vsbench.servo.metrics import Episode, photometric_error, summarize
@@ -49,6 +58,7 @@ class ServoRun:
     scene: dict[str, Any] = field(default_factory=dict)
     wall_s: float = 0.0
     steps_per_s: float = 0.0
+    starts: str = "uniform"
 
     def summary(self) -> dict[str, Any]:
         return summarize(self.episodes)
@@ -59,6 +69,7 @@ class ServoRun:
             "scenario": self.scenario_name,
             "ranges": self.scenario,
             "seed": self.seed,
+            "starts": self.starts,
             "settings": self.settings.to_dict(),
             "policy": self.policy,
             "scene": self.scene,
@@ -69,15 +80,35 @@ class ServoRun:
         }
 
 
-def episode_scene_seed(seed: int, index: int) -> int:
-    """The scene-randomization seed of servo episode ``index`` of a run with ``seed``."""
-    return int(np.random.SeedSequence([seed, 2, index]).generate_state(1)[0])
+def scenario_name(scenario: Scenario) -> str:
+    """A preset's name; ``custom`` for ranges given as such."""
+    return scenario if isinstance(scenario, str) else "custom"
 
 
-def start_offsets(scenario: Scenario, episodes: int, seed: int) -> np.ndarray:
-    """``(episodes, 6)`` start offsets of a run, drawn from its seed alone."""
-    rng = np.random.default_rng(np.random.SeedSequence([seed, 3]))
-    return sample_offsets(scenario, episodes, rng)
+def scenario_stream(name: str) -> int:
+    """The seed stream of scenario ``name``: a number fixed by the name alone (CRC-32), so a
+    rerun draws the same episodes and two scenarios of one run draw different ones."""
+    return zlib.crc32(name.encode())
+
+
+def episode_scene_seed(seed: int, index: int, scenario: str = "proximal") -> int:
+    """The scene-randomization seed of episode ``index`` of a ``scenario`` run with ``seed``."""
+    sequence = np.random.SeedSequence([seed, 2, scenario_stream(scenario), index])
+    return int(sequence.generate_state(1)[0])
+
+
+def start_offsets(
+    scenario: Scenario,
+    episodes: int,
+    seed: int,
+    starts: str = "uniform",
+    name: str | None = None,
+) -> np.ndarray:
+    """``(episodes, 6)`` start offsets of a run, drawn from its seed and scenario name alone
+    (``name`` defaults to the preset's; ``starts``: ``uniform`` or ``mixture``)."""
+    stream = scenario_stream(name or scenario_name(scenario))
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 3, stream]))
+    return sample_start_offsets(scenario, episodes, rng, starts)
 
 
 def _reference_pose(scene: Scene, seed: int) -> np.ndarray:
@@ -103,8 +134,12 @@ def run_episodes(
     progress: Progress | None = None,
     on_step: StepHook | None = None,
     workers: int = 1,
+    starts: str = "uniform",
 ) -> ServoRun:
     """Servo ``episodes`` episodes with ``policy`` in ``scene``; see the module docstring.
+
+    ``starts``: how start offsets are drawn within the scenario's limits, ``uniform`` (the
+    paper's protocol) or ``mixture`` (as the datasets draw them).
 
     ``on_step``, when given, gets every step's current images before the policy sees them.
     ``workers`` > 1 renders in that many processes (at most one per episode), each with its
@@ -120,6 +155,7 @@ def run_episodes(
         )
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise UsageError(f"servo seed must be a non-negative integer, got {seed!r}")
+    check_start_distribution(starts)
     ranges = resolve_ranges(scenario)
     renderer = make_renderer(scene, workers, episodes)
     try:
@@ -135,6 +171,7 @@ def run_episodes(
             method,
             progress,
             on_step,
+            starts,
         )
     finally:
         renderer.close()
@@ -152,10 +189,12 @@ def _run(
     method: str,
     progress: Progress | None,
     on_step: StepHook | None,
+    starts: str,
 ) -> ServoRun:
     started = time.perf_counter()
-    offsets = start_offsets(ranges, episodes, seed)
-    seeds = [episode_scene_seed(seed, e) for e in range(episodes)]
+    name = scenario_name(scenario)
+    offsets = start_offsets(ranges, episodes, seed, starts, name)
+    seeds = [episode_scene_seed(seed, e, name) for e in range(episodes)]
     goals = np.stack([_reference_pose(scene, s) for s in seeds])
     reference_poses = scene.reach(goals)
     poses = scene.reach(offset_pose(goals, offsets))  # each offset from its own goal
@@ -225,8 +264,9 @@ def _run(
     return ServoRun(
         method=method,
         scenario=ranges.to_dict(),
-        scenario_name=scenario if isinstance(scenario, str) else "custom",
+        scenario_name=name,
         seed=seed,
+        starts=starts,
         settings=settings,
         episodes=runs,
         policy=policy.describe(),
@@ -266,9 +306,10 @@ def servo(
     progress: Progress | None = None,
     on_step: StepHook | None = None,
     workers: int = 1,
+    starts: str = "uniform",
 ) -> ServoRun:
     """Load a method's policy, build the scene at the policy's image size, run the episodes
-    (rendering in ``workers`` processes when more than 1).
+    (rendering in ``workers`` processes when more than 1) from ``starts`` start offsets.
 
     ``size`` defaults to the size the policy was trained at (64 for a policy without one); a
     ``size`` that differs from it is refused. ``recipe`` names the method's recipe whose
@@ -277,7 +318,8 @@ def servo(
     from vsbench import plugins
 
     settings = settings or ServoSettings()
-    resolve_ranges(scenario)  # bad ranges fail before anything loads
+    resolve_ranges(scenario)  # bad ranges and starts fail before anything loads
+    check_start_distribution(starts)
     policy = load_policy(method, checkpoint, recipe, **dict(options or {}))
     side = size or policy.image_size or 64
     scene_cls = plugins.get("scene", scene).obj
@@ -293,4 +335,5 @@ def servo(
             progress=progress,
             on_step=on_step,
             workers=workers,
+            starts=starts,
         )

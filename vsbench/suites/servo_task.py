@@ -5,6 +5,8 @@ A servo cell names its method and what it runs on in ``params``:
 - ``method``: a registered method (``oracle``, ``lsd_only``, ...);
 - ``scenarios``: start-offset presets to servo from (default ``[proximal, distal]``);
 - ``episodes``: episodes per scenario (default: the profile's);
+- ``starts``: how start offsets are drawn within each scenario's limits, ``uniform`` (the
+  default, the paper's protocol) or ``mixture`` (the datasets' draw, half of it near the goal);
 - ``data``: the training sets the method needs beyond the cell's ``train`` set (which is its
   ``lsd`` data), each a suite dataset mapping, e.g. ``{ssd: {preset: ssd, seed: 1}}``;
   generated through the data cache at the profile's training size;
@@ -15,13 +17,15 @@ A servo cell names its method and what it runs on in ``params``:
 The method servos in the scene its training set was rendered in, with that set's
 randomization (the extra ``data`` sets take it too unless they name their own). The profile
 gives the image size, the training schedule, the episodes and the steps. Metrics:
-``size_mb`` (MiB of saved weights), and per scenario ``<scenario>_pe`` / ``_re`` (mean ± std of
-the final errors), ``_pe_median``, ``_converged`` (convergence rate) and ``_closer`` (the share
-of episodes that ended closer to the goal than they started).
+``size_mib`` (MiB of saved weights, 2²⁰ bytes), and per scenario ``<scenario>_pe`` / ``_re``
+(mean ± std of the final errors; ``_pe`` with a seeded 95 % bootstrap interval of its mean),
+``_pe_median``, ``_converged`` (convergence rate, with its 95 % bootstrap interval) and
+``_closer`` (the share of episodes that ended closer to the goal than they started).
 """
 
 from __future__ import annotations
 
+import math
 import shutil
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -34,8 +38,9 @@ if TYPE_CHECKING:
     from vsbench.suites.spec import CellSpec
     from vsbench.suites.tasks import Outcome, Stage
 
-PARAMS = ("method", "scenarios", "episodes", "data", "fit", "options", "servo")
+PARAMS = ("method", "scenarios", "episodes", "starts", "data", "fit", "options", "servo")
 DEFAULT_SCENARIOS = ("proximal", "distal")
+DEFAULT_STARTS = "uniform"
 PLOTTED_EPISODES = 2
 SERVO_SCENE = "tabletop"  # the scene every servo cell runs in
 
@@ -57,7 +62,7 @@ def check_servo(cell: CellSpec) -> list[str]:
     """Every problem with a servo cell's names, without running anything."""
     from vsbench import plugins, recipes
     from vsbench.methods import check_policy_options
-    from vsbench.offsets import preset_ranges
+    from vsbench.offsets import check_start_distribution, preset_ranges
     from vsbench.servo.control import ServoSettings
     from vsbench.suites.spec import SuiteDataset
 
@@ -73,6 +78,7 @@ def check_servo(cell: CellSpec) -> list[str]:
         check_policy_options(method, params.get("options", {}))
         for scenario in params.get("scenarios", DEFAULT_SCENARIOS):
             preset_ranges(scenario)
+        check_start_distribution(params.get("starts", DEFAULT_STARTS))
         ServoSettings(**params.get("servo", {}))
         for role, spec in params.get("data", {}).items():
             SuiteDataset(**{"role": "train", **spec})
@@ -111,14 +117,22 @@ def _scene_randomization(prepared: PreparedCell) -> dict[str, Any]:
     return dict(train.get("randomization") or {})
 
 
+def _interval(ci: list[float] | None) -> dict[str, float]:
+    """``ci_low`` / ``ci_high`` of a finite interval; none for a NaN one (diverged PEs)."""
+    if ci is None or not all(math.isfinite(v) for v in ci):
+        return {}
+    return {"ci_low": ci[0], "ci_high": ci[1]}
+
+
 def _scenario_metrics(name: str, summary: dict[str, Any]) -> dict[str, MetricValue]:
     n = int(summary["n"])
     pe, re = summary["final_pe"], summary["final_re"]
+    pe_ci, rate_ci = _interval(summary["final_pe_ci"]), _interval(summary["convergence_rate_ci"])
     return {
-        f"{name}_pe": MetricValue(value=pe["mean"], spread=pe["std"], n=n),
+        f"{name}_pe": MetricValue(value=pe["mean"], spread=pe["std"], n=n, **pe_ci),
         f"{name}_re": MetricValue(value=re["mean"], spread=re["std"], n=n),
         f"{name}_pe_median": MetricValue(value=pe["median"], n=n),
-        f"{name}_converged": MetricValue(value=summary["convergence_rate"], n=n),
+        f"{name}_converged": MetricValue(value=summary["convergence_rate"], n=n, **rate_ci),
         f"{name}_closer": MetricValue(value=summary["closer_rate"], n=n),
     }
 
@@ -157,7 +171,8 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
     policy = method.policy(artifact, **options)
     scene_cls = plugins.get("scene", SERVO_SCENE).obj
     randomization = _scene_randomization(prepared)
-    metrics = {"size_mb": MetricValue(value=weights_bytes(artifact) / 2**20)}
+    metrics = {"size_mib": MetricValue(value=weights_bytes(artifact) / 2**20)}
+    starts = params.get("starts", DEFAULT_STARTS)
     runs: dict[str, Any] = {}
     for scenario in params.get("scenarios", DEFAULT_SCENARIOS):
         stage(f"servo {scenario}")
@@ -173,6 +188,7 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
                 method=method.name,
                 # The images, and so the run, are the same for any number of render workers.
                 workers=default_workers(),
+                starts=starts,
             )
         write_json_atomic(prepared.folder / f"servo-{scenario}.json", run.to_dict(traces=True))
         plot_run(run.episodes, prepared.folder / "plots" / scenario, cell.id, PLOTTED_EPISODES)
@@ -184,6 +200,7 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
         "artifact": str(artifact),
         "policy": policy.describe(),
         "servo": settings.to_dict(),
+        "starts": starts,
         "runs": runs,
     }
     return metrics, provenance
