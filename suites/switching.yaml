@@ -91,8 +91,9 @@ cells:
     profile_params: {quick: {episodes: 100, fit: {epochs: 2}}}
 
 metrics:
-  # MiB (2^20 bytes) of the saved weights; the paper's sizes below are its "MB".
-  size_mib: {label: model size, direction: down, format: .2f, unit: MiB, short: size}
+  # MiB (2^20 bytes) of the saved weights (the key keeps version 1's name, which published
+  # boards use); the paper's sizes below are its "MB".
+  size_mb: {label: model size, direction: down, format: .2f, unit: MiB, short: size}
   proximal_pe: {label: proximal PE, direction: down, format: .3f, unit: m, group: proximal, short: PE}
   proximal_re: {label: proximal RE, direction: down, format: .3f, unit: rad, group: proximal, short: RE}
   proximal_converged: {label: proximal converged, direction: up, format: .0f, scale: 100, unit: "%", group: proximal, short: converged}
@@ -103,7 +104,7 @@ metrics:
   distal_converged: {label: distal converged, direction: up, format: .0f, scale: 100, unit: "%", group: distal, short: converged}
 
 columns:
-  - size_mib
+  - size_mb
   - proximal_pe
   - proximal_re
   - proximal_converged
@@ -116,13 +117,13 @@ columns:
 # distal, beside the model size. Four `mean ± std` columns do not fit one column of a
 # two-column page, so it shows means (the other formats keep the spreads); every column comes
 # with `vsbench leaderboard publish switching --latex-columns all`.
-latex_columns: [size_mib, proximal_pe, proximal_re, distal_pe, distal_re]
+latex_columns: [size_mb, proximal_pe, proximal_re, distal_pe, distal_re]
 latex_spread: false
 
 paper:
-  lsd_only: {size_mib: 64.65, proximal_pe: 0.042, proximal_re: 0.083, distal_pe: 0.079, distal_re: 0.121}
-  comb: {size_mib: 64.65, proximal_pe: 0.024, proximal_re: 0.040, distal_pe: 0.088, distal_re: 0.121}
-  vanilla_switch: {size_mib: 129.30, proximal_pe: 0.039, proximal_re: 0.073, distal_pe: 0.130, distal_re: 0.154}
-  cnn_switch: {size_mib: 177.46, proximal_pe: 0.023, proximal_re: 0.039, distal_pe: 0.031, distal_re: 0.053}
-  implicit_switch: {size_mib: 64.66, proximal_pe: 0.026, proximal_re: 0.044, distal_pe: 0.023, distal_re: 0.042}
-  meta_switch: {size_mib: 81.16, proximal_pe: 0.021, proximal_re: 0.035, distal_pe: 0.023, distal_re: 0.038}
+  lsd_only: {size_mb: 64.65, proximal_pe: 0.042, proximal_re: 0.083, distal_pe: 0.079, distal_re: 0.121}
+  comb: {size_mb: 64.65, proximal_pe: 0.024, proximal_re: 0.040, distal_pe: 0.088, distal_re: 0.121}
+  vanilla_switch: {size_mb: 129.30, proximal_pe: 0.039, proximal_re: 0.073, distal_pe: 0.130, distal_re: 0.154}
+  cnn_switch: {size_mb: 177.46, proximal_pe: 0.023, proximal_re: 0.039, distal_pe: 0.031, distal_re: 0.053}
+  implicit_switch: {size_mb: 64.66, proximal_pe: 0.026, proximal_re: 0.044, distal_pe: 0.023, distal_re: 0.042}
+  meta_switch: {size_mb: 81.16, proximal_pe: 0.021, proximal_re: 0.035, distal_pe: 0.023, distal_re: 0.038}

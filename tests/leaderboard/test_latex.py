@@ -152,7 +152,9 @@ def test_grouped_columns_share_a_header_over_their_short_labels():
     assert r" &  & \multicolumn{2}{c}{proximal} & \multicolumn{2}{c}{distal} \\" in tex
     assert r"\cmidrule(lr){3-4}\cmidrule(lr){5-6}" in tex
     assert "\nCell & size & PE & RE & PE & RE \\\\\n" in tex
-    assert r" & (MB) $\downarrow$ & (m) $\downarrow$ & (rad) $\downarrow$ & (m) $\downarrow$" in tex
+    assert (
+        r" & (MiB) $\downarrow$ & (m) $\downarrow$ & (rad) $\downarrow$ & (m) $\downarrow$" in tex
+    )
     assert r"\multicolumn{6}{l}{\emph{Paper}} \\" in tex
     assert r"\begin{table}[t]" in tex
     wide = to_latex(synthetic_board("switching"), "all")

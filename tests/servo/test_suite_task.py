@@ -38,13 +38,13 @@ def test_switching_spec_has_the_paper_rows_and_columns() -> None:
     assert all("episodes" not in cell.params_for("smoke") for cell in spec.all_cells())
     assert all(cell.task == "servo" for cell in spec.all_cells())
     assert spec.paper["cnn_switch"] == {
-        "size_mib": 177.46,
+        "size_mb": 177.46,
         "proximal_pe": 0.023,
         "proximal_re": 0.039,
         "distal_pe": 0.031,
         "distal_re": 0.053,
     }
-    assert {"size_mib", "proximal_pe", "distal_re", "proximal_converged"} <= set(spec.columns)
+    assert {"size_mb", "proximal_pe", "distal_re", "proximal_converged"} <= set(spec.columns)
     assert all(check_servo(cell) == [] for cell in spec.all_cells())
     comb = spec.all_cells()[2]
     assert comb.params["data"]["ssd"]["preset"] == "ssd" and comb.params["method"] == "comb"
@@ -63,7 +63,7 @@ def test_oracle_cell_runs_and_scores_both_scenarios(tmp_path: Path) -> None:
     stages: list[str] = []
     metrics, provenance = run_servo(prepared_cell(cell, tmp_path, {}), stages.append)
     assert stages == ["train", "servo proximal", "servo distal"]
-    assert metrics["size_mib"].value == 0.0
+    assert metrics["size_mb"].value == 0.0
     for scenario in ("proximal", "distal"):
         run = json.loads((tmp_path / f"servo-{scenario}.json").read_text())
         assert run["settings"]["steps"] == 10 and len(run["episodes"]) == 2
@@ -210,10 +210,10 @@ def test_paper_table_covers_the_learned_rows_with_consistent_sizes() -> None:
         "meta_switch",
     ]
     for row in spec.paper.values():
-        assert set(row) == {"size_mib", "proximal_pe", "proximal_re", "distal_pe", "distal_re"}
+        assert set(row) == {"size_mb", "proximal_pe", "proximal_re", "distal_pe", "distal_re"}
     # The sizes follow the networks each method holds: comb is one network like lsd_only, the
     # vanilla switch two of them, and the CNN switch adds a classifier to those two.
-    size = {name: row["size_mib"] for name, row in spec.paper.items()}
+    size = {name: row["size_mb"] for name, row in spec.paper.items()}
     assert size["comb"] == size["lsd_only"]
     assert size["vanilla_switch"] == pytest.approx(2 * size["lsd_only"])
     assert size["cnn_switch"] > size["vanilla_switch"]

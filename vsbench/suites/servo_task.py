@@ -17,7 +17,7 @@ A servo cell names its method and what it runs on in ``params``:
 The method servos in the scene its training set was rendered in, with that set's
 randomization (the extra ``data`` sets take it too unless they name their own). The profile
 gives the image size, the training schedule, the episodes and the steps. Metrics:
-``size_mib`` (MiB of saved weights, 2²⁰ bytes), and per scenario ``<scenario>_pe`` / ``_re``
+``size_mb`` (MiB of saved weights, 2²⁰ bytes), and per scenario ``<scenario>_pe`` / ``_re``
 (mean ± std of the final errors; ``_pe`` with a seeded 95 % bootstrap interval of its mean),
 ``_pe_median``, ``_converged`` (convergence rate, with its 95 % bootstrap interval) and
 ``_closer`` (the share of episodes that ended closer to the goal than they started).
@@ -171,7 +171,7 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
     policy = method.policy(artifact, **options)
     scene_cls = plugins.get("scene", SERVO_SCENE).obj
     randomization = _scene_randomization(prepared)
-    metrics = {"size_mib": MetricValue(value=weights_bytes(artifact) / 2**20)}
+    metrics = {"size_mb": MetricValue(value=weights_bytes(artifact) / 2**20)}
     starts = params.get("starts", DEFAULT_STARTS)
     runs: dict[str, Any] = {}
     for scenario in params.get("scenarios", DEFAULT_SCENARIOS):

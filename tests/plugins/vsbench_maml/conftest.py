@@ -48,7 +48,8 @@ def _plugin() -> ModuleType:
     return module
 
 
-@pytest.fixture(scope="session", autouse=True)
+# Per module, so the throwaway backbone is gone before tests elsewhere list the registries.
+@pytest.fixture(scope="module", autouse=True)
 def tiny_backbone() -> Iterator[str]:
     from vsbench import plugins
 

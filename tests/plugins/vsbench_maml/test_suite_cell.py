@@ -35,7 +35,7 @@ def test_meta_switch_cell_fits_from_the_recipe_and_servos_with_intervals(
     )
     metrics, provenance = run_servo(prepared, lambda stage: None)
     artifact = tmp_path / "artifact"
-    assert metrics["size_mib"].value == weights_bytes(artifact) / 2**20 > 0
+    assert metrics["size_mb"].value == weights_bytes(artifact) / 2**20 > 0
     pe = metrics["proximal_pe"]
     assert pe.n == 3 and pe.ci_low <= pe.value <= pe.ci_high
     # The paper recipe: second order, Eq. 1, no run-time corrections; the cell's fit on top.

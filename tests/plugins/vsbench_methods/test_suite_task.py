@@ -34,7 +34,7 @@ def test_comb_cell_trains_on_lsd_and_generated_ssd_then_servos(
     )
     metrics, provenance = run_servo(prepared, lambda stage: None)
     artifact = tmp_path / "artifact"
-    assert metrics["size_mib"].value == weights_bytes(artifact) / 2**20 > 0
+    assert metrics["size_mb"].value == weights_bytes(artifact) / 2**20 > 0
     assert metrics["proximal_pe"].n == 2 and "distal_pe" not in metrics
     assert provenance["servo"]["gain"] == 0.5
     assert (artifact / "comb" / "best.json").is_file()
