@@ -1,5 +1,7 @@
 """The run estimate: the pure arithmetic on known numbers, the plan of a suite, the line."""
 
+import dataclasses
+
 import pytest
 
 from vsbench.suites import estimate as est
@@ -24,7 +26,6 @@ RATES = Rates(
             build_s=2.0,
             parameters=100_000_000,  # 400 MB of fp32 weights to write and read
             single_forward_s=0.1,
-            servo_forward_s=0.02,
         )
     },
     render={"scene": RenderRates(pair_s=0.01, scene_s=1.0)},
@@ -91,8 +92,13 @@ def test_a_servo_cell_adds_its_steps_and_extra_data():
     cell = estimate_seconds(RunPlan([work], []), RATES).cells["lsd_only"]
     steps = 10 * (0.5 + est.STEP_OVERHEAD_S)
     assert cell.train_s == pytest.approx(steps + 2.0 + est.CELL_OVERHEAD_S + 500 * 0.01)
-    # Each step: one render (half a pair) and one forward of both orders; one scene.
-    assert cell.after_s == pytest.approx(4000 * (0.005 + 0.02) + 1.0)
+    # Each step: one render (half a pair) and both orders at the batched forward time of a
+    # pair; one scene.
+    assert cell.after_s == pytest.approx(4000 * (0.005 + 2 * 0.01) + 1.0)
+    # Two render workers halve the render part, not the forwards.
+    parallel = dataclasses.replace(work, render_workers=2)
+    cell = estimate_seconds(RunPlan([parallel], []), RATES).cells["lsd_only"]
+    assert cell.after_s == pytest.approx(4000 * (0.0025 + 2 * 0.01) + 1.0)
 
 
 def test_the_oracle_servo_cell_only_renders():
@@ -181,6 +187,13 @@ def test_the_plan_of_servo_recipe_follows_its_recipes_and_episodes(tmp_path, mon
     cells = {c.cell: c for c in est.plan_run(load_spec(find_suite("servo_recipe")), profile).cells}
     # 100 episodes of the profile's steps each, from the cells' profile_params.
     assert {c.servo_steps for c in cells.values()} == {100 * profile.steps}
+    # Rendered over as many workers as the servo cell starts: one per core, at most one per
+    # episode.
+    monkeypatch.setattr("vsbench.servo.render_pool.default_workers", lambda: 3)
+    smoke = est.plan_run(load_spec(find_suite("servo_recipe")), get_profile("smoke")).cells
+    assert {c.render_workers for c in smoke} == {min(3, get_profile("smoke").episodes)}
+    cells3 = est.plan_run(load_spec(find_suite("servo_recipe")), profile).cells
+    assert {c.render_workers for c in cells3} == {3}
     # The two run-time corrections change the policy, not the training: one training.
     assert cells["paper"].training == cells["bias_calibration"].training
     assert cells["paper"].training == cells["symmetric_estimate"].training

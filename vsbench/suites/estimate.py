@@ -53,6 +53,10 @@ CONSTANT_CELL_S = 0.5
 # Starting generation workers (spawned processes, their imports and renderers), beyond what
 # the first shards overlap with.
 WORKER_START_S = 1.0
+# A learned policy's closed-loop step, per episode: both orders of the symmetric estimate, each
+# one pair in the batch of every active episode (the runner steps a cell's episodes in
+# lock-step). Policies with several networks run more (cnn_switch about twice this).
+SERVO_FORWARDS = 2
 
 # Other processes busy on this many CPUs or more during the probe slowed what it timed (on a
 # 2-core CPU, one other training made VGG16's batches 2–45× slower): the line says so.
@@ -87,15 +91,14 @@ class Design:
 @dataclass(frozen=True)
 class DesignRates:
     """Measured costs of one design: a training step, one sample's forward pass in a batch
-    and alone (inference mode), a servo step's forward pass (the two symmetric orders as one
-    batch of 2), building the model; and its parameter count (its checkpoint's size)."""
+    and alone (inference mode), building the model; and its parameter count (its
+    checkpoint's size)."""
 
     train_batch_s: float
     eval_sample_s: float
     build_s: float
     parameters: int = 0
     single_forward_s: float = 0.0
-    servo_forward_s: float = 0.0
 
     @property
     def checkpoint_s(self) -> float:
@@ -131,6 +134,7 @@ class CellWork:
     servo_steps: int = 0  # closed-loop steps: scenarios × episodes × steps
     render_key: str | None = None  # the scene size its servo steps and extra data render at
     render_pairs: int = 0  # pairs of its own extra datasets still to render
+    render_workers: int = 1  # processes its servo steps render in
     # What its fit trains (method, encoder, data and fit settings): cells of one run with the
     # same training pay for it once, as the builtin methods share such trainings.
     training: str | None = None
@@ -161,9 +165,6 @@ class RunPlan:
             if not work.cached and work.design is not None:
                 seen.setdefault(work.design, None)
         return list(seen)
-
-    def servo_designs(self) -> set[Design]:
-        return {w.design for w in self.cells if w.servo_steps and w.design and not w.cached}
 
 
 @dataclass(frozen=True)
@@ -235,8 +236,9 @@ def estimate_seconds(plan: RunPlan, rates: Rates) -> RunEstimate:
       test samples at the design's forward time, building the model and writing a checkpoint
       each epoch, then building it again, reading the checkpoint and ``SINGLE_FORWARDS``
       single-pair forwards to score, and ``CELL_OVERHEAD_S``;
-    - a servo cell: the same for its fit, plus each closed-loop step (one render and one
-      forward of two pairs) and its extra datasets' pairs; a fit whose ``training`` an earlier
+    - a servo cell: the same for its fit, plus each closed-loop step (one render over its
+      render workers, and ``SERVO_FORWARDS`` pairs at the batched forward time) and its extra
+      datasets' pairs; a fit whose ``training`` an earlier
       cell of the plan has is not counted again;
     - a cached cell, or a dataset already rendered: nothing.
     """
@@ -282,7 +284,8 @@ def estimate_seconds(plan: RunPlan, rates: Rates) -> RunEstimate:
         if work.servo_steps or work.render_pairs:
             render = rates.render[work.render_key] if work.render_key else None
             pair_s = render.pair_s if render else 0.0
-            step_s = pair_s / 2 + (design.servo_forward_s if design else 0.0)
+            render_s = pair_s / 2 / max(1, work.render_workers)
+            step_s = render_s + (SERVO_FORWARDS * design.eval_sample_s if design else 0.0)
             train_s += work.render_pairs * pair_s
             after_s += work.servo_steps * step_s + (render.scene_s if render else 0.0)
         cells[work.cell] = CellEstimate(train_s=train_s, after_s=after_s)
@@ -413,12 +416,14 @@ def _servo_work(
     network trained for ``epochs`` (or the profile's) on every training set its method names,
     at the profile's pair count each (a method that trains several networks, or sets other
     epochs per network, costs more than this says; the display's scaling by finished cells
-    absorbs part of that); then scenarios × episodes × steps closed-loop steps of one render
-    and one forward each, in the training set's randomization."""
+    absorbs part of that); then scenarios × episodes × steps closed-loop steps, each one
+    render (in the training set's randomization, over as many render workers as a servo cell
+    starts) and the policy's batched forwards."""
     import inspect
 
     from vsbench import plugins, recipes
     from vsbench.data.generate import make_spec
+    from vsbench.servo.render_pool import default_workers
     from vsbench.suites.datasets import generation_spec
     from vsbench.suites.servo_task import DEFAULT_SCENARIOS, SERVO_SCENE, _params
     from vsbench.suites.spec import SuiteDataset
@@ -489,6 +494,7 @@ def _servo_work(
         servo_steps=scenarios * episodes * profile.steps,
         render_key=key,
         render_pairs=extra_pairs,
+        render_workers=min(default_workers(), episodes),
         training=json.dumps(training, sort_keys=True, default=str) if design else None,
     )
     return work, specs
@@ -548,7 +554,7 @@ def _median_time(
     return statistics.median(times)
 
 
-def measure_design(design: Design, image_size: int, servo: bool = False) -> DesignRates:
+def measure_design(design: Design, image_size: int) -> DesignRates:
     """Time ``design``: training steps as ``train`` runs them (the same model, channels-last
     layout, Lightning module, fused Adam and autocast precision) on random images, then
     forward passes in inference mode as ``evaluate`` runs them."""
@@ -612,11 +618,8 @@ def measure_design(design: Design, image_size: int, servo: bool = False) -> Desi
     with torch.inference_mode():
         eval_sample_s = _median_time(forward(design.batch_size), 1, 0.0) / design.batch_size
         single_forward_s = _median_time(forward(1), 3, 0.2)
-        servo_forward_s = _median_time(forward(2), 3, 0.2) if servo else 0.0
     parameters = sum(p.numel() for p in model.parameters())
-    return DesignRates(
-        train_batch_s, eval_sample_s, build_s, parameters, single_forward_s, servo_forward_s
-    )
+    return DesignRates(train_batch_s, eval_sample_s, build_s, parameters, single_forward_s)
 
 
 def measure_render(spec: Any) -> RenderRates:
@@ -651,13 +654,12 @@ def measure(
 
     designs: dict[Design, DesignRates] = {}
     render: dict[str, RenderRates] = {}
-    servo = plan.servo_designs()
     todo = plan.designs()
     with library_output():
         for i, design in enumerate(todo, 1):
             if status:
                 status(f"timing {design.encoder} ({i}/{len(todo)})")
-            designs[design] = measure_design(design, profile.image_size, design in servo)
+            designs[design] = measure_design(design, profile.image_size)
             gc.collect()  # VGG16 and its Adam state hold GBs: free them before the next
         for key, gen in plan.render_specs.items():
             if status:
