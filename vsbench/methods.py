@@ -120,6 +120,15 @@ class Method:
         """The run-time policy from an artifact folder that ``fit`` wrote."""
         raise NotImplementedError(f"{type(self).__name__}.policy")
 
+    def require_data(self, data: Mapping[str, Path]) -> None:
+        """A one-line UsageError unless ``data`` holds every role in ``datasets``."""
+        missing = [role for role in self.datasets if role not in data]
+        if missing:
+            raise UsageError(
+                f"method {self.name} trains on {', '.join(self.datasets)} data; "
+                f"missing: {', '.join(missing)}"
+            )
+
     # ------------------------------------------------------------------ artifact helpers
 
     def write_artifact(self, out: Path, contents: dict[str, Any]) -> Path:

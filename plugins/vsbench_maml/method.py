@@ -94,12 +94,7 @@ class MetaSwitch(Method):
         """
         from vsbench_maml.training import MetaSettings, check_settings, meta_train
 
-        missing = [role for role in self.datasets if role not in data]
-        if missing:
-            raise UsageError(
-                f"method {self.name} trains on {', '.join(self.datasets)} data; "
-                f"missing: {', '.join(missing)}"
-            )
+        self.require_data(data)
         plan = profile.training.with_overrides(**schedule)
         settings = MetaSettings(
             meta_steps=meta_steps,

@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from vsbench.api import Profile, Recipe, UsageError, content_key, datasets_dir
+from vsbench.api import Profile, Recipe, content_key, datasets_dir
 from vsbench_methods.training_cache import shared_training
 
 DEFAULT_ENCODER = "ours_resnet18"
@@ -55,14 +55,6 @@ def with_recipe(settings: dict[str, Any]) -> dict[str, Any]:
 
 def without_none(settings: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in settings.items() if v is not None}
-
-
-def require_data(method: str, data: dict[str, Path], roles: tuple[str, ...]) -> None:
-    missing = [role for role in roles if role not in data]
-    if missing:
-        raise UsageError(
-            f"method {method} trains on {', '.join(roles)} data; missing: {', '.join(missing)}"
-        )
 
 
 def train_pose(

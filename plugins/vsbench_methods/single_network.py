@@ -14,7 +14,6 @@ from vsbench_methods.pose_training import (
     DEFAULT_ENCODER,
     POSE_RECIPES,
     combined,
-    require_data,
     train_pose,
     with_recipe,
 )
@@ -41,7 +40,7 @@ class SingleNetworkMethod(Method):
         seed: int = 0,
         **settings: Any,
     ) -> Path:
-        require_data(self.name, data, self.datasets)
+        self.require_data(data)
         out = Path(out)
         pairs = data["lsd"] if self.datasets == ("lsd",) else combined(data["lsd"], data["ssd"])
         train_pose(encoder, pairs, out / self.network, profile, seed, **with_recipe(settings))

@@ -17,7 +17,6 @@ from vsbench_methods.pose_training import (
     POSE_RECIPES,
     SWITCH_RECIPES,
     combined,
-    require_data,
     train_lsd_then_ssd,
     with_recipe,
     without_none,
@@ -85,7 +84,7 @@ class VanillaSwitch(Method):
         ssd_epochs: int | None = None,
         **settings: Any,
     ) -> Path:
-        require_data(self.name, data, self.datasets)
+        self.require_data(data)
         out = Path(out)
         train_lsd_then_ssd(
             encoder, data, out, profile, seed, ssd_from_lsd, ssd_epochs, with_recipe(settings)
@@ -156,7 +155,7 @@ class CnnSwitch(Method):
         classifier alone; ``ssd_epochs`` to the SSD regressor alone."""
         from vsbench_methods.domain_classifier import train_joint
 
-        require_data(self.name, data, self.datasets)
+        self.require_data(data)
         out = Path(out)
         train_lsd_then_ssd(
             encoder, data, out, profile, seed, ssd_from_lsd, ssd_epochs, with_recipe(settings)
@@ -244,7 +243,7 @@ class ImplicitSwitch(Method):
     ) -> Path:
         from vsbench_methods.domain_classifier import train_joint
 
-        require_data(self.name, data, self.datasets)
+        self.require_data(data)
         out = Path(out)
         train_joint(
             encoder,
