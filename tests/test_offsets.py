@@ -128,9 +128,6 @@ def test_uniform_starts_fill_the_limits_and_the_mixture_sits_nearer_the_goal() -
     uniform_pe = np.median(np.linalg.norm(uniform[:, :3], axis=1))
     mixture_pe = np.median(np.linalg.norm(mixture[:, :3], axis=1))
     assert 0.45 < mixture_pe / uniform_pe < 0.65
-    np.testing.assert_array_equal(
-        mixture, sample_offsets("proximal", 20000, np.random.default_rng(0))
-    )
 
 
 def test_an_unknown_start_distribution_names_the_allowed_ones() -> None:

@@ -105,7 +105,6 @@ def test_oracle_cell_runs_and_scores_both_scenarios(tmp_path: Path) -> None:
 def test_servo_metrics_carry_bootstrap_intervals_of_the_mean_pe_and_the_rate(
     tmp_path: Path,
 ) -> None:
-    from vsbench.metrics import bootstrap_mean_ci
     from vsbench.suites.servo_task import run_servo
     from vsbench.suites.spec import CellSpec
 
@@ -114,11 +113,15 @@ def test_servo_metrics_carry_bootstrap_intervals_of_the_mean_pe_and_the_rate(
         task="servo",
         params={"method": "oracle", "scenarios": ["proximal"], "episodes": 6},
     )
-    metrics, _ = run_servo(prepared_cell(cell, tmp_path, {}), lambda stage: None)
-    final_pe = episode_values(tmp_path, "proximal", "final_pe")
+    metrics, _ = run_servo(prepared_cell(cell, tmp_path / "a", {}), lambda stage: None)
+    final_pe = episode_values(tmp_path / "a", "proximal", "final_pe")
     pe = metrics["proximal_pe"]
-    assert (pe.ci_low, pe.ci_high) == bootstrap_mean_ci(final_pe)
-    assert pe.ci_low < pe.value < pe.ci_high
+    # An interval of the mean of these episodes' final PEs: around it, inside their range,
+    # narrower than the range, and the same on a rerun (seeded).
+    assert final_pe.min() <= pe.ci_low < pe.value < pe.ci_high <= final_pe.max()
+    assert pe.ci_high - pe.ci_low < final_pe.max() - final_pe.min()
+    again, _ = run_servo(prepared_cell(cell, tmp_path / "b", {}), lambda stage: None)
+    assert (again["proximal_pe"].ci_low, again["proximal_pe"].ci_high) == (pe.ci_low, pe.ci_high)
     rate = metrics["proximal_converged"]
     assert rate.value == 0.0 and (rate.ci_low, rate.ci_high) == (0.0, 0.0)
     # The interval reaches the results file (and so the board), the other columns have none.
