@@ -52,7 +52,7 @@ from vsbench.notices import notice
 from vsbench.offsets import offset_pose
 from vsbench.profiles import Profile, TrainingSchedule, get_profile
 from vsbench.recipes import Recipe
-from vsbench.scenes import Randomization, Scene
+from vsbench.scenes import Motion, Randomization, Scene
 from vsbench.suites.executors import CellFunction, Executor
 from vsbench.training.results import EvalResult, TrainResult
 
@@ -117,6 +117,7 @@ __all__ = [
     "Head",
     "Interrupted",
     "Method",
+    "Motion",
     "Observation",
     "PluginError",
     "Policy",

@@ -8,7 +8,7 @@ listing plugins stays fast.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import TYPE_CHECKING, Any
 
 from vsbench.errors import UsageError, did_you_mean
@@ -141,6 +141,25 @@ def load_triton_before_gl() -> None:
         import triton  # noqa: F401
 
 
+@dataclass
+class Motion:
+    """Where a scene's cameras got to when asked to move, and why any could not follow.
+
+    ``poses``: ``(B, 4, 4)`` camera poses reached. ``blocked``: one entry per pose, ``""``
+    where the camera followed, else a short reason (a pose out of reach, a joint at its limit,
+    a collision, a controller that did not settle); a blocked episode ends there.
+    """
+
+    poses: np.ndarray
+    blocked: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        if not self.blocked:
+            self.blocked = [""] * len(self.poses)
+        if len(self.blocked) != len(self.poses):
+            raise ValueError(f"{len(self.blocked)} blocked reasons for {len(self.poses)} poses")
+
+
 class Scene:
     """Base class of scenes; register subclasses through ``register_scenes``.
 
@@ -190,6 +209,23 @@ class Scene:
         import numpy as np
 
         return np.asarray(poses, dtype=np.float64)
+
+    def start_episodes(self, poses: np.ndarray) -> Motion:
+        """Put the cameras of ``B`` servo episodes at their start ``poses``, ``(B, 4, 4)``.
+
+        A scene whose camera rides on an arm keeps each episode's arm state from here on; this
+        default (a free-flying camera) keeps nothing and reaches every pose.
+        """
+        return Motion(self.reach(poses))
+
+    def move_episodes(self, episodes: np.ndarray, targets: np.ndarray, dt: float) -> Motion:
+        """Move the cameras of ``episodes`` (indices into the batch given to
+        ``start_episodes``) towards ``targets`` ``(n, 4, 4)`` over ``dt`` seconds.
+
+        The servo law has integrated its twist into ``targets``; an arm follows it with its
+        own controller and returns the poses it reached, blocking an episode it cannot move on.
+        """
+        return Motion(self.reach(targets))
 
     def render(self, poses: np.ndarray) -> np.ndarray:
         """Render ``(B, 4, 4)`` camera poses to ``(B, size, size, 3)`` uint8 RGB images."""

@@ -127,6 +127,14 @@ def _print_summary(run: Any, scenario: str) -> None:
         f"diverged {s['divergence_rate']:.0%}, ended closer {s['closer_rate']:.0%}",
         f"  {run.steps_per_s:.1f} episode-steps/s, {run.wall_s:.1f} s",
     ]
+    blocked = [e for e in run.episodes if e.blocked]
+    if blocked:
+        # An arm that could not follow: how often, and the first reason, so it is not hidden.
+        lines.insert(
+            -1,
+            f"  blocked   {s['blocked_rate']:.0%} by the arm (episode {blocked[0].index}: "
+            f"{blocked[0].blocked_reason})",
+        )
     sys.stdout.write("\n".join(lines) + "\n")
 
 

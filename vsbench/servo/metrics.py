@@ -39,6 +39,7 @@ class Episode:
     mode: list[int] = field(default_factory=list)
     diverged: bool = False
     diverged_reason: str = ""
+    blocked_reason: str = ""
     converged: bool = False
     steps_to_converge: int | None = None
     switch_step: int | None = None
@@ -61,13 +62,19 @@ class Episode:
         return self.re[-1]
 
     @property
+    def blocked(self) -> bool:
+        """The scene could not move the camera on (an arm out of reach, at a joint limit, in
+        a collision or not settling): the episode ended there."""
+        return bool(self.blocked_reason)
+
+    @property
     def steps_run(self) -> int:
         return len(self.pe) - 1
 
     def finish(self, converge_pe: float, converge_re: float) -> None:
         """Fill in convergence and switch step from the traces."""
         inside = (np.asarray(self.pe) < converge_pe) & (np.asarray(self.re) < converge_re)
-        self.converged = bool(inside[-1]) and not self.diverged
+        self.converged = bool(inside[-1]) and not self.diverged and not self.blocked
         self.steps_to_converge = None
         if self.converged:
             outside = np.nonzero(~inside)[0]
@@ -89,6 +96,8 @@ class Episode:
             "converged": self.converged,
             "diverged": self.diverged,
             "diverged_reason": self.diverged_reason,
+            "blocked": self.blocked,
+            "blocked_reason": self.blocked_reason,
             "steps_run": self.steps_run,
             "steps_to_converge": self.steps_to_converge,
             "switch_step": self.switch_step,
@@ -118,7 +127,7 @@ def _stats(values: list[float]) -> dict[str, float | None]:
 
 def summarize(episodes: list[Episode]) -> dict[str, Any]:
     """Aggregates over episodes: final PE / RE (mean, std, median), convergence rate,
-    divergence rate, the share that ended closer to the goal than they started, and the
+    divergence rate, the share the scene blocked (an arm that could not follow), the share that ended closer to the goal than they started, and the
     median steps to converge (over converged episodes) and switch step (over switches).
 
     ``final_pe_ci`` and ``convergence_rate_ci``: 95 % percentile-bootstrap intervals of the
@@ -142,6 +151,7 @@ def summarize(episodes: list[Episode]) -> dict[str, Any]:
         "start_re": _stats([e.start_re for e in episodes]),
         "convergence_rate": len(converged) / n if n else None,
         "divergence_rate": sum(e.diverged for e in episodes) / n if n else None,
+        "blocked_rate": sum(e.blocked for e in episodes) / n if n else None,
         "closer_rate": sum(e.final_pe < e.start_pe for e in episodes) / n if n else None,
         "median_steps_to_converge": (
             float(np.median([e.steps_to_converge for e in converged])) if converged else None

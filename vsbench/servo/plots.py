@@ -50,7 +50,15 @@ def plot_episode(episode: Episode, path: str | Path, title: str = "") -> Path:
     axes[3].plot(steps, episode.velocity, color="tab:green")
     axes[3].set_title("velocity norm ‖[v, ω]‖")
     axes[3].set_xlabel("step")
-    outcome = "converged" if episode.converged else "diverged" if episode.diverged else "open"
+    outcome = (
+        "converged"
+        if episode.converged
+        else "diverged"
+        if episode.diverged
+        else "blocked"
+        if episode.blocked
+        else "open"
+    )
     figure.suptitle(
         f"{title} episode {episode.index}: PE {episode.start_pe:.3g} → {episode.final_pe:.3g} m, "
         f"RE {episode.start_re:.3g} → {episode.final_re:.3g} rad ({outcome})".strip()

@@ -8,8 +8,11 @@ scenario has its own offsets and scenes (the distal episodes are not the proxima
 up). Datasets draw from streams 0 (offsets) and 1 (scenes), so a servo run never repeats the
 offsets or scenes of a dataset with the same seed. Every step
 renders the active episodes' current images, asks the policy for pose estimates once for all of
-them, applies the PBVS law and integrates the camera. Episodes that diverge (a non-finite
-estimate, or the camera far from the goal) or, when asked, converge drop out; the rest go on.
+them, applies the PBVS law and has the scene move the cameras (``Scene.move_episodes``: a
+free-flying camera goes where the law says, an arm follows with its controller). Episodes that
+diverge (a non-finite estimate, or the camera far from the goal), that the scene blocks (an arm
+out of reach, at a joint limit, in a collision or not settling) or, when asked, converge drop
+out; the rest go on.
 """
 
 from __future__ import annotations
@@ -197,7 +200,8 @@ def _run(
     seeds = [episode_scene_seed(seed, e, name) for e in range(episodes)]
     goals = np.stack([_reference_pose(scene, s) for s in seeds])
     reference_poses = scene.reach(goals)
-    poses = scene.reach(offset_pose(goals, offsets))  # each offset from its own goal
+    start = scene.start_episodes(offset_pose(goals, offsets))  # each offset from its own goal
+    poses = np.array(start.poses, dtype=np.float64)
     references = renderer.render(seeds, reference_poses)
 
     _, pe, re = _errors(reference_poses, poses)
@@ -205,8 +209,10 @@ def _run(
         Episode(e, seeds[e], offsets[e].tolist(), pe=[float(pe[e])], re=[float(re[e])])
         for e in range(episodes)
     ]
+    for e, reason in enumerate(start.blocked):
+        runs[e].blocked_reason = f"at the start: {reason}" if reason else ""
     policy.start(references)
-    active = np.arange(episodes)
+    active = np.asarray([e for e in range(episodes) if not runs[e].blocked], dtype=np.int64)
     for step in range(settings.steps):
         if active.size == 0:
             break
@@ -224,8 +230,9 @@ def _run(
         pose_estimate = np.asarray(estimate.pose, dtype=np.float64).reshape(len(active), 6)
         finite = np.isfinite(pose_estimate).all(axis=1)
         safe = np.where(finite[:, None], pose_estimate, 0.0)
-        moved, v, w = control_step(poses[active], safe, settings)
-        moved = scene.reach(moved)
+        targets, v, w = control_step(poses[active], safe, settings)
+        motion = scene.move_episodes(active.copy(), targets, settings.dt)
+        moved = np.asarray(motion.poses, dtype=np.float64)
         _, new_pe, new_re = _errors(reference_poses[active], moved)
         speed = np.linalg.norm(np.concatenate([v, w], axis=1), axis=1)
         keep = []
@@ -244,6 +251,9 @@ def _run(
             if not new_pe[i] < settings.diverge_pe:  # also catches a non-finite pose
                 run.diverged = True
                 run.diverged_reason = f"camera {new_pe[i]:.3g} m from the goal at step {step}"
+                continue
+            if motion.blocked[i]:
+                run.blocked_reason = f"{motion.blocked[i]} at step {step}"
                 continue
             inside = new_pe[i] < settings.converge_pe and new_re[i] < settings.converge_re
             if settings.stop_at_convergence and inside:
