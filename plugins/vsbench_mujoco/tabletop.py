@@ -10,6 +10,7 @@ camera fovy), so re-randomizing costs well under a millisecond and needs no reco
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -219,8 +220,9 @@ def _fmt(values: Any) -> str:
     return " ".join(f"{float(v):.6g}" for v in np.atleast_1d(values))
 
 
-def build_mjcf(size: int) -> str:
-    """The scene's MJCF: floor, table, brick, every distractor slot, lights and the camera."""
+def build_mjcf(size: int, extra_bodies: Sequence[str] = ()) -> str:
+    """The scene's MJCF: floor, table, brick, every distractor slot, lights and the camera,
+    with ``extra_bodies`` (MJCF lines, e.g. an arm) in the world body."""
     top = -TABLE_THICKNESS / 2
     floor_z = -TABLE_HEIGHT
     leg_half = (TABLE_HEIGHT - TABLE_THICKNESS) / 2
@@ -269,6 +271,7 @@ def build_mjcf(size: int) -> str:
             f'    <light name="light{i}" pos="0 0 2" dir="0 0 -1" cutoff="70" castshadow="false"/>'
         )
     lines += [
+        *extra_bodies,
         f'    <camera name="eye" pos="0 0 {CAMERA_HEIGHT}" fovy="{CAMERA_FOVY}"/>',
         "  </worldbody>",
         "</mujoco>",
@@ -276,11 +279,11 @@ def build_mjcf(size: int) -> str:
     return "\n".join(lines)
 
 
-def build_model(size: int) -> Any:
-    """Compile the scene with its procedural texture bank attached."""
+def build_model(size: int, extra_bodies: Sequence[str] = ()) -> Any:
+    """Compile the scene (with ``extra_bodies``) with its procedural texture bank attached."""
     import mujoco
 
-    spec = mujoco.MjSpec.from_string(build_mjcf(size))
+    spec = mujoco.MjSpec.from_string(build_mjcf(size, extra_bodies))
     for i, image in enumerate(texture_bank()):
         texture = spec.add_texture(
             name=f"bank{i}",
@@ -340,7 +343,7 @@ class TabletopScene(Scene):
         self._mujoco = mujoco
         self.camera_height = float(camera_height)
         self.fovy = float(fovy)
-        self.model = build_model(size)
+        self.model = build_model(size, self.extra_bodies())
         self.data = mujoco.MjData(self.model)
         self._renderer: Any = None
         m = self.model
@@ -366,6 +369,10 @@ class TabletopScene(Scene):
         self.noise_seed: int | None = None
         self.noise_sigma, self.blur_sigma = 0.0, 0.0
         self.randomize(seed)
+
+    def extra_bodies(self) -> list[str]:
+        """MJCF lines a scene built on this one adds to the world body (an arm); none here."""
+        return []
 
     # ----------------------------------------------------------------- camera
 

@@ -10,7 +10,7 @@ import pytest
 from vsbench.errors import UsageError
 from vsbench.methods import MODE_LSD, NO_MODE, Estimate, Observation, Policy
 from vsbench.offsets import PRESETS
-from vsbench.scenes import Scene
+from vsbench.scenes import Motion, Scene
 from vsbench.servo.control import ServoSettings
 from vsbench.servo.runner import run_episodes, start_offsets
 
@@ -137,3 +137,35 @@ def test_mixture_starts_and_a_bad_start_distribution(scene: Scene) -> None:
     )
     with pytest.raises(UsageError, match="unknown start distribution 'normal'"):
         run_episodes(scene, Recording(), "proximal", 1, settings, starts="normal")
+
+
+def test_an_episode_the_scene_blocks_ends_with_the_reason_and_the_run_goes_on() -> None:
+    from vsbench_mujoco.tabletop import TabletopScene
+
+    class Fenced(TabletopScene):
+        """A camera that cannot start episode 2 and stops episode 0 at its third move."""
+
+        moves = 0
+
+        def start_episodes(self, poses: np.ndarray) -> Motion:
+            return Motion(poses, ["", "", "pose out of reach"])
+
+        def move_episodes(self, episodes: np.ndarray, targets: np.ndarray, dt: float) -> Motion:
+            self.moves += 1
+            blocked = [
+                "joint elbow at its limit" if e == 0 and self.moves == 3 else "" for e in episodes
+            ]
+            return Motion(targets, blocked)
+
+    policy = Recording()
+    with Fenced(size=SIZE) as fenced:
+        run = run_episodes(fenced, policy, "proximal", 3, ServoSettings(steps=5))
+    assert [list(c) for c in policy.calls] == [[0, 1]] * 3 + [[1]] * 2
+    first, second, third = run.episodes
+    assert first.blocked_reason == "joint elbow at its limit at step 2" and first.steps_run == 3
+    assert third.blocked_reason == "at the start: pose out of reach" and third.steps_run == 0
+    assert not second.blocked and second.steps_run == 5
+    assert not first.converged and not third.converged
+    summary = run.summary()
+    assert summary["blocked_rate"] == pytest.approx(2 / 3) and summary["divergence_rate"] == 0
+    assert run.to_dict()["episodes"][0]["blocked_reason"] == "joint elbow at its limit at step 2"
