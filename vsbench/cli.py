@@ -21,6 +21,7 @@ COMMAND_GROUPS = (
     "models",
     "weights",
     "training",
+    "transfer",
     "servo",
     "suites",
     "leaderboard",

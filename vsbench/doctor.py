@@ -29,6 +29,19 @@ import mujoco, robosuite
 print(robosuite.__version__, mujoco.__version__)
 """
 
+# cv2's version and the GUI backend it was built with ("NONE" for opencv-python-headless).
+OPENCV_PROBE = """
+import cv2
+gui = [line.split(":", 1)[1].strip() for line in cv2.getBuildInformation().splitlines()
+       if line.strip().startswith("GUI:")]
+print(cv2.__version__, gui[0] if gui else "unknown")
+"""
+# robosuite depends on opencv-python (the Qt build) and vsbench on opencv-python-headless; both
+# install into the one cv2 package, and whichever pip installs last provides it.
+OPENCV_FIX = (
+    "pip uninstall -y opencv-python opencv-python-headless && pip install opencv-python-headless"
+)
+
 
 @dataclass
 class Check:
@@ -100,6 +113,40 @@ def check_robosuite() -> Check:
     return Check("robosuite", "ok", f"robosuite {robosuite_version} with mujoco {mujoco_version}")
 
 
+def _installed(distribution: str) -> bool:
+    from importlib import metadata
+
+    try:
+        metadata.version(distribution)
+    except metadata.PackageNotFoundError:
+        return False
+    return True
+
+
+def check_opencv() -> Check:
+    """Whether cv2 imports (robosuite imports it) and is the headless build, which needs no X
+    or GL libraries of the system; the fix command where it is not."""
+    ok, detail = _probe(OPENCV_PROBE, timeout=60)
+    if not ok:
+        return Check("opencv", "fail", f"cv2 does not import: {detail}; fix: {OPENCV_FIX}")
+    version, gui = detail.split(maxsplit=1)
+    if gui.upper() != "NONE":
+        return Check(
+            "opencv",
+            "warn",
+            f"cv2 {version} is the {gui} GUI build (opencv-python), which needs the system's X "
+            f"and GL libraries; for the headless build: {OPENCV_FIX}",
+        )
+    if _installed("opencv-python"):
+        return Check(
+            "opencv",
+            "warn",
+            f"cv2 {version} headless, but opencv-python is installed too and shares its files "
+            f"(reinstalling or removing either breaks cv2); fix: {OPENCV_FIX}",
+        )
+    return Check("opencv", "ok", f"cv2 {version} headless")
+
+
 def check_weights() -> list[Check]:
     """One ok check per backbone with cached weights; one warning naming the backbones
     without, with the command that fetches them."""
@@ -134,4 +181,10 @@ def check_weights() -> list[Check]:
 
 def run_checks() -> list[Check]:
     """Every check, in the order they are printed."""
-    return [*check_torch(), check_rendering(), check_robosuite(), *check_weights()]
+    return [
+        *check_torch(),
+        check_rendering(),
+        check_robosuite(),
+        check_opencv(),
+        *check_weights(),
+    ]

@@ -38,6 +38,8 @@ HARMLESS_WARNINGS = (
     r"Precision .* is not supported by the model summary",
     # deterministic="warn" on purpose: runs are as reproducible as the device allows.
     r"does not have a deterministic implementation",
+    # A frozen part (an encoder under heads-only fine-tuning) is held in eval mode on purpose.
+    r"module\(s\) in eval mode at the start of training",
 )
 _HARMLESS = re.compile("|".join(HARMLESS_WARNINGS))
 

@@ -170,6 +170,10 @@ class Scene:
 
     # Part of the content key of every dataset the scene renders: bump it when renders change.
     version = "1"
+    # What ``vsbench servo`` runs in this scene unless told: a start-offset preset and a number
+    # of episodes (an arm scene: the paper's real-world range and its 10 episodes).
+    servo_scenario = "proximal"
+    servo_episodes = 100
 
     def __init__(
         self, seed: int = 0, randomization: Randomization | str | None = None, size: int = 64

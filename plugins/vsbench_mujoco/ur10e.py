@@ -141,6 +141,9 @@ class UR10eScene(TabletopScene):
     """
 
     version = "ur10e-1"
+    # The paper servoed its real UR10 from the "real" offsets, 10 episodes.
+    servo_scenario = "real"
+    servo_episodes = 10
 
     def __init__(
         self,

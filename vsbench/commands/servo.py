@@ -59,7 +59,10 @@ def cmd_servo(args: argparse.Namespace) -> int:
         converge_re=math.radians(args.converge_re_deg),
         stop_at_convergence=args.stop_at_convergence,
     )
-    name, ranges = scenario_from(args.scenario, args.range)
+    from vsbench import plugins
+
+    scene_cls = plugins.get("scene", args.scene).obj
+    name, ranges = scenario_from(args.scenario or scene_cls.servo_scenario, args.range)
     recorder = None
     if args.video:
         from vsbench.servo.video import FrameRecorder, check_writable
@@ -71,7 +74,7 @@ def cmd_servo(args: argparse.Namespace) -> int:
         method=args.method,
         checkpoint=args.checkpoint,
         scenario=name if name != "custom" else ranges,
-        episodes=args.episodes,
+        episodes=args.episodes or scene_cls.servo_episodes,
         settings=settings,
         size=args.size,
         seed=args.seed,
@@ -155,14 +158,17 @@ def add_commands(subparsers: Any) -> None:
     )
     servo.add_argument(
         "--scenario",
-        default="proximal",
         help=f"start offsets: a preset ({', '.join(PRESETS)}) or AXIS=MIN:MAX,... "
-        "(default proximal)",
+        "(default: the scene's, proximal; real in an arm scene)",
     )
     servo.add_argument(
         "--range", action="append", metavar="AXIS=MIN:MAX", help="override one scenario limit"
     )
-    servo.add_argument("--episodes", type=positive_int("--episodes"), default=100)
+    servo.add_argument(
+        "--episodes",
+        type=positive_int("--episodes"),
+        help="episodes to servo (default: the scene's, 100; 10 in an arm scene)",
+    )
     servo.add_argument("--steps", type=positive_int("--steps"), default=200)
     servo.add_argument("--size", type=positive_int("--size"), help="image side (the method's)")
     servo.add_argument("--gain", type=float, default=1.0, help="λ in 1/s (default 1)")

@@ -62,6 +62,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         zero_fraction=args.zero_fraction,
         init_from=args.init_from,
         max_train_pairs=args.max_train_pairs,
+        heads_only=args.heads_only,
         **overrides,
     )
     best = result.best
@@ -154,6 +155,11 @@ def add_commands(subparsers: Any) -> None:
         help="share of pairs served as (I*, I*) with label 0 (0)",
     )
     train.add_argument("--init-from", help="start from this run folder's weights (same encoder)")
+    train.add_argument(
+        "--heads-only",
+        action="store_true",
+        help="train the heads (FC layers) alone, the encoder frozen (needs --init-from)",
+    )
     train.add_argument(
         "--max-train-pairs", type=int, help="train on a seeded random subset of this many pairs"
     )

@@ -97,6 +97,7 @@ def train(
     zero_fraction: float = 0.0,
     init_from: str | Path | None = None,
     max_train_pairs: int | None = None,
+    heads_only: bool = False,
     **overrides: Any,
 ) -> TrainResult:
     """Train encoder ``encoder`` with a pose head on ``data``; write the run folder ``out``.
@@ -109,6 +110,9 @@ def train(
 
     ``init_from``: a run folder of the same encoder and heads whose weights (input
     normalization included) training starts from, e.g. an LSD regressor fine-tuned on SSD.
+
+    ``heads_only``: train the heads (a pose head's FC layers) and hold the encoder frozen, as
+    the paper fine-tuned its simulation-trained network on 100 real pairs; with ``init_from``.
 
     ``heads`` and ``make_module(model, settings)`` (a Lightning module; by default
     ``PoseRegression``) let a method train other heads the same way, e.g. a domain classifier.
@@ -190,6 +194,12 @@ def train(
         load_weights(model, init_from)
         mean = model.input_mean.flatten().tolist()
         std = model.input_std.flatten().tolist()
+    if heads_only:
+        from vsbench.models.freeze import freeze_all_but
+
+        if init_from is None:
+            raise UsageError("training the heads alone needs init_from (a trained run folder)")
+        freeze_all_but(model, heads=list(model.heads))
     model = model.to(memory_format=torch.channels_last)
     if make_module is None:
         module = PoseRegression(
@@ -207,6 +217,7 @@ def train(
         "augmentation": {"swap_fraction": swap_fraction, "zero_fraction": zero_fraction},
         "max_train_pairs": max_train_pairs,
         "init_from": None if init_from is None else str(init_from),
+        "heads_only": heads_only,
         "data": data_name,
         "val_data": val_name,
         "image_size": image_size(train_set),
