@@ -12,6 +12,12 @@ on the weights' values). The output says which.
 
     python benchmarks/bench_servo.py                      # 224², every method
     python benchmarks/bench_servo.py --size 64 --steps 20 --methods lsd_only
+    python benchmarks/bench_servo.py --scene ur10e --methods lsd_only   # through an arm
+
+In an arm scene the loop's control includes the arm's own controller, and episodes start from
+the scene's servo preset (``real``). The servo velocities are capped (0.1 m/s, 0.2 rad/s) in
+every scene, so that fresh weights keep an arm within what it can follow; the cap costs
+nothing. An episode the arm blocks ends early; the output counts them.
 
 The last line is ``servo steps/s: naive X, optimized Y, ratio Z`` for lsd_only.
 """
@@ -120,16 +126,17 @@ def servo_loop(scene: Any, policy: Any, episodes: int, steps: int) -> dict[str, 
     from vsbench.servo.control import ServoSettings
     from vsbench.servo.runner import run_episodes
 
-    # Fresh weights may drive the camera anywhere: no episode stops early.
-    settings = ServoSettings(steps=steps, diverge_pe=1e9)
-    total = {"steps": 0, "loop_s": 0.0, "render_s": 0.0, "inference_s": 0.0}
+    # Fresh weights may drive the camera anywhere: no episode stops for its distance, and the
+    # caps keep an arm within its joint speeds.
+    settings = ServoSettings(steps=steps, diverge_pe=1e9, max_linear=0.1, max_angular=0.2)
+    total = {"steps": 0, "loop_s": 0.0, "render_s": 0.0, "inference_s": 0.0, "blocked": 0}
     for e in range(episodes):
         timed_scene, timed_policy = TimedScene(scene), TimedPolicy(policy)
         marks: list[float] = []
-        run_episodes(
+        run = run_episodes(
             timed_scene,
             timed_policy,
-            "proximal",
+            scene.servo_scenario,
             1,
             settings,
             seed=e,
@@ -137,6 +144,9 @@ def servo_loop(scene: Any, policy: Any, episodes: int, steps: int) -> dict[str, 
         )
         # The loop: from the end of start() to the end of the last step, and the renders in it
         # (not the reference rendered before, nor the final image after).
+        total["blocked"] += sum(episode.blocked for episode in run.episodes)
+        if not marks:
+            continue  # blocked at its start
         begin, end = timed_policy.started_at, marks[-1]
         total["steps"] += len(marks)
         total["loop_s"] += end - begin
@@ -151,6 +161,7 @@ def servo_loop(scene: Any, policy: Any, episodes: int, steps: int) -> dict[str, 
         "render_ms": render,
         "inference_ms": inference,
         "control_ms": max(loop - render - inference, 0.0),
+        "blocked": total["blocked"],
     }
 
 
@@ -188,6 +199,7 @@ def matmul_gflops(dtype: Any, n: int = 2048, repeats: int = 5) -> float:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scene", default="tabletop", help="scene (default tabletop; ur10e, ur5e)")
     parser.add_argument("--size", type=int, default=224, help="image side (default 224)")
     parser.add_argument("--steps", type=int, default=40, help="servo steps an episode")
     parser.add_argument("--episodes", type=int, default=2, help="episodes per policy (batch 1)")
@@ -204,8 +216,8 @@ def main() -> None:
     args = parser.parse_args()
 
     import torch
-    from vsbench_mujoco.tabletop import TabletopScene
 
+    from vsbench import plugins
     from vsbench.hardware import cpu_has_fast_bf16, cpu_model
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
@@ -215,7 +227,11 @@ def main() -> None:
     bf16 = cpu_has_fast_bf16()
     print(f"cpu: {cpu_model()} ({os.cpu_count()} cores, torch threads {torch.get_num_threads()})")
     print(f"bf16 fast path (AMX / AVX-512 BF16): {'yes' if bf16 else 'no'}")
-    print(f"encoder {ENCODER}, {args.size}², {args.episodes} episode(s) x {args.steps} steps")
+    scene_cls = plugins.get("scene", args.scene).obj
+    print(
+        f"scene {args.scene} ({scene_cls.servo_scenario} starts), encoder {ENCODER}, "
+        f"{args.size}², {args.episodes} episode(s) x {args.steps} steps"
+    )
 
     trained = None
     if args.artifact is not None:
@@ -224,7 +240,7 @@ def main() -> None:
             methods.insert(0, trained)
     rows = []
     lsd_policy = None
-    with tempfile.TemporaryDirectory() as temp, TabletopScene(size=args.size) as scene:
+    with tempfile.TemporaryDirectory() as temp, scene_cls(size=args.size) as scene:
         for method in methods:
             if method == trained:
                 artifact, weights = args.artifact, f"trained ({args.artifact.name})"
@@ -257,6 +273,7 @@ def main() -> None:
         print(
             f"{method:16s} {label:9s} {weights:10s} {precision:10s} {f['steps_per_s']:8.1f} "
             f"{f['render_ms']:9.2f} {f['inference_ms']:9.2f} {f['control_ms']:10.2f}"
+            + (f"  ({f['blocked']} blocked)" if f["blocked"] else "")
         )
     print()
     lsd = {label: f for method, label, _, _, f in rows if method == "lsd_only"}

@@ -91,6 +91,11 @@ _LAZY: dict[str, str] = {
     "load_dataset": "vsbench.data.dataset",
     "combine_datasets": "vsbench.data.combine",
     "dataset_key": "vsbench.data.format",
+    # domain randomization helpers of scenes
+    "degrade_image": "vsbench.scene_randomization",
+    "gaussian_blur": "vsbench.scene_randomization",
+    "random_colour": "vsbench.scene_randomization",
+    "scatter": "vsbench.scene_randomization",
     # geometry and metrics
     "inverse_label": "vsbench.geometry",
     "relative_pose_label": "vsbench.geometry",

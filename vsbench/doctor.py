@@ -38,9 +38,10 @@ print(cv2.__version__, gui[0] if gui else "unknown")
 """
 # robosuite depends on opencv-python (the Qt build) and vsbench on opencv-python-headless; both
 # install into the one cv2 package, and whichever pip installs last provides it.
-OPENCV_FIX = (
-    "pip uninstall -y opencv-python opencv-python-headless && pip install opencv-python-headless"
-)
+# robosuite requires opencv-python (the GUI build); vsbench requires the headless one, and both
+# install into one cv2 folder. Reinstalling the headless build last leaves its files in place
+# and both requirements met.
+OPENCV_FIX = "pip install --force-reinstall --no-deps opencv-python-headless"
 
 
 @dataclass
@@ -140,9 +141,9 @@ def check_opencv() -> Check:
     if _installed("opencv-python"):
         return Check(
             "opencv",
-            "warn",
-            f"cv2 {version} headless, but opencv-python is installed too and shares its files "
-            f"(reinstalling or removing either breaks cv2); fix: {OPENCV_FIX}",
+            "ok",
+            f"cv2 {version} headless (over robosuite's opencv-python: after reinstalling that, "
+            f"run {OPENCV_FIX})",
         )
     return Check("opencv", "ok", f"cv2 {version} headless")
 

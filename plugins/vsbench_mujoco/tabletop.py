@@ -296,29 +296,6 @@ def build_model(size: int, extra_bodies: Sequence[str] = ()) -> Any:
     return spec.compile()
 
 
-def _random_colour(rng: np.random.Generator) -> np.ndarray:
-    """An RGB colour with uniformly random hue, any saturation and a not-too-dark value."""
-    import colorsys
-
-    import numpy as np
-
-    h, s, v = rng.random(), rng.random(), rng.uniform(0.25, 1.0)
-    return np.array(colorsys.hsv_to_rgb(h, s, v))
-
-
-def _gaussian_blur(image: np.ndarray, sigma: float) -> np.ndarray:
-    """``(H, W, C)`` float image blurred by a separable Gaussian, edges repeated."""
-    import numpy as np
-
-    radius = max(1, int(np.ceil(2.5 * sigma)))
-    taps = np.exp(-0.5 * (np.arange(-radius, radius + 1) / sigma) ** 2)
-    taps /= taps.sum()
-    padded = np.pad(image, ((radius, radius), (radius, radius), (0, 0)), mode="edge")
-    h, w = image.shape[:2]
-    rows = sum(t * padded[k : k + h] for k, t in enumerate(taps))
-    return sum(t * rows[:, k : k + w] for k, t in enumerate(taps))
-
-
 class TabletopScene(Scene):
     """Free-flying camera above a brick on a table among distractors (MuJoCo, randomized).
 
@@ -455,21 +432,13 @@ class TabletopScene(Scene):
     def _degrade(self, image: np.ndarray, pose: np.ndarray) -> np.ndarray:
         """Blur and sensor noise; the noise is drawn from the randomization's noise seed and
         the pose alone, so a pose renders the same bytes in any process."""
-        import hashlib
+        from vsbench.api import degrade_image
 
-        import numpy as np
-
-        if self.noise_seed is None:
-            return image
-        pixels = image.astype(np.float32)
-        if self.blur_sigma > 0.05:
-            pixels = _gaussian_blur(pixels, self.blur_sigma)
-        digest = hashlib.blake2b(np.ascontiguousarray(pose).tobytes(), digest_size=8).digest()
-        rng = np.random.default_rng([self.noise_seed, int.from_bytes(digest, "little")])
-        pixels += rng.normal(0.0, 255.0 * self.noise_sigma, pixels.shape).astype(np.float32)
-        return np.clip(np.rint(pixels), 0, 255).astype(np.uint8)
+        return degrade_image(image, pose, self.noise_seed, self.blur_sigma, self.noise_sigma)
 
     def _set_appearance(self, rng: np.random.Generator | None) -> None:
+        from vsbench.api import random_colour
+
         m = self.model
         role = int(self._mujoco.mjtTextureRole.mjTEXROLE_RGB)
         for name, mat in self._materials.items():
@@ -486,7 +455,7 @@ class TabletopScene(Scene):
             m.mat_texid[mat, role] = self._textures[pattern if textured else 0]
             repeat = rng.uniform(1.0, 12.0) if name in ("floor", "table") else rng.uniform(5, 30)
             m.mat_texrepeat[mat] = (repeat, repeat)
-            m.mat_rgba[mat] = (*_random_colour(rng), 1.0)
+            m.mat_rgba[mat] = (*random_colour(rng), 1.0)
             m.mat_specular[mat] = rng.uniform(0.0, 0.8)
             m.mat_shininess[mat] = rng.uniform(0.0, 1.0)
 
@@ -512,23 +481,15 @@ class TabletopScene(Scene):
     def _place(rng: np.random.Generator, slots: list[int]) -> dict[int, tuple[float, float, float]]:
         """Non-overlapping spots on the table, clear of the brick; slots that find no spot in
         a few tries stay off the table."""
-        import numpy as np
+        from vsbench.api import scatter
 
-        placed: dict[int, tuple[float, float, float]] = {}
-        for slot in slots:
-            radius = DISTRACTORS[slot].radius
-            for _ in range(20):
-                x = rng.uniform(-PLACEMENT_HALF[0] + radius, PLACEMENT_HALF[0] - radius)
-                y = rng.uniform(-PLACEMENT_HALF[1] + radius, PLACEMENT_HALF[1] - radius)
-                if np.hypot(x, y) < BRICK_CLEARANCE + radius:
-                    continue
-                if all(
-                    np.hypot(x - px, y - py) > radius + DISTRACTORS[other].radius + 0.01
-                    for other, (px, py, _) in placed.items()
-                ):
-                    placed[slot] = (x, y, rng.uniform(-np.pi, np.pi))
-                    break
-        return placed
+        return scatter(
+            rng,
+            slots,
+            [d.radius for d in DISTRACTORS],
+            PLACEMENT_HALF,
+            BRICK_CLEARANCE,
+        )
 
     def _set_lights(self, rng: np.random.Generator | None) -> None:
         import numpy as np

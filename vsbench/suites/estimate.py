@@ -425,7 +425,7 @@ def _servo_work(
     from vsbench.data.generate import make_spec
     from vsbench.servo.render_pool import default_workers
     from vsbench.suites.datasets import generation_spec
-    from vsbench.suites.servo_task import DEFAULT_SCENARIOS, SERVO_SCENE, _params
+    from vsbench.suites.servo_task import DEFAULT_SCENARIOS, SERVO_SCENE, _params, transfer_plan
     from vsbench.suites.spec import SuiteDataset
     from vsbench.training.precision import resolve_precision
 
@@ -463,14 +463,27 @@ def _servo_work(
         extra_pairs += left
         if left:
             specs[render_key(gen.scene, gen.size, gen.randomization.to_dict())] = gen
+    # A transfer set renders its pairs (its fine-tuning of the heads alone is left out: a few
+    # thousand forward passes).
+    plan = transfer_plan(cell, params, profile)
+    if plan is not None:
+        left, _ = _pairs_left(plan[0])
+        extra_pairs += left
+        if left:
+            specs[render_key(plan[0].scene, plan[0].size, plan[0].randomization.to_dict())] = plan[
+                0
+            ]
     # The servo scene renders one image a step, at the profile's size, randomized as the
-    # cell's training set is.
+    # cell's training set is (as the transfer set is, where the cell has one).
     train = spec.datasets[cell.train] if cell.train else None
+    servo_randomization = train.randomization if train is not None else None
+    if plan is not None:
+        servo_randomization = params["transfer"].get("randomization") or None
     servo_spec = make_spec(
-        scene=SERVO_SCENE,
+        scene=SERVO_SCENE if plan is None else plan[0].scene,
         n=PROBE_WARM_PAIRS + PROBE_PAIRS,
         size=profile.image_size,
-        randomization=train.randomization if train is not None else None,
+        randomization=servo_randomization,
     )
     key = render_key(servo_spec.scene, servo_spec.size, servo_spec.randomization.to_dict())
     specs.setdefault(key, servo_spec)

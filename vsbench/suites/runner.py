@@ -142,7 +142,7 @@ def plugins_used(spec: SuiteSpec, cell: CellSpec) -> list[str]:
     if "method" in params:
         used.add(found["method"].get(params["method"]).plugin)
         used.add(found["scene"].get(SERVO_SCENE).plugin)
-        for extra in params.get("data", {}).values():
+        for extra in [*params.get("data", {}).values(), params.get("transfer") or {}]:
             used.add(found["scene"].get(extra.get("scene", "tabletop")).plugin)
     return sorted(used)
 

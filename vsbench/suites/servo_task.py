@@ -12,15 +12,22 @@ A servo cell names its method and what it runs on in ``params``:
   generated through the data cache at the profile's training size;
 - ``fit``: fit settings laid over the cell's recipe (``recipe:``, default ``vsbench``), e.g.
   ``epochs`` or ``swap_fraction``; ``options``: policy options laid over the recipe's;
-- ``servo``: servo settings (``gain``, ``dt``, ``max_linear``, ``max_angular``, ...).
+- ``servo``: servo settings (``gain``, ``dt``, ``max_linear``, ``max_angular``, ...);
+- ``transfer``: fine-tune the fitted method's pose heads on a few pairs of another scene
+  before servoing, as the paper did for its real UR10 (``vsbench.training.transfer``):
+  ``scene`` (required), ``preset`` (default ``real``), ``n`` (pairs, default 100), ``seed``
+  (default 1), ``randomization`` (default: every factor on), and ``epochs``, ``batch_size``,
+  ``lr`` of the fine-tuning.
 
 The method servos in the scene its training set was rendered in, with that set's
-randomization (the extra ``data`` sets take it too unless they name their own). The profile
+randomization (the extra ``data`` sets take it too unless they name their own); with a
+``transfer``, in the transfer set's scene and randomization instead. The profile
 gives the image size, the training schedule, the episodes and the steps. Metrics:
 ``size_mb`` (MiB of saved weights, 2²⁰ bytes), and per scenario ``<scenario>_pe`` / ``_re``
 (mean ± std of the final errors; ``_pe`` with a seeded 95 % bootstrap interval of its mean),
-``_pe_median``, ``_converged`` (convergence rate, with its 95 % bootstrap interval) and
-``_closer`` (the share of episodes that ended closer to the goal than they started).
+``_pe_median``, ``_converged`` (convergence rate, with its 95 % bootstrap interval),
+``_closer`` (the share of episodes that ended closer to the goal than they started) and
+``_blocked`` (the share an arm could not follow to the end).
 """
 
 from __future__ import annotations
@@ -38,7 +45,19 @@ if TYPE_CHECKING:
     from vsbench.suites.spec import CellSpec
     from vsbench.suites.tasks import Outcome, Stage
 
-PARAMS = ("method", "scenarios", "episodes", "starts", "data", "fit", "options", "servo")
+PARAMS = (
+    "method",
+    "scenarios",
+    "episodes",
+    "starts",
+    "data",
+    "fit",
+    "options",
+    "servo",
+    "transfer",
+)
+TRANSFER_PARAMS = ("scene", "preset", "n", "seed", "randomization", "epochs", "batch_size", "lr")
+TRANSFER_DEFAULTS = {"preset": "real", "n": 100, "seed": 1}
 DEFAULT_SCENARIOS = ("proximal", "distal")
 DEFAULT_STARTS = "uniform"
 PLOTTED_EPISODES = 2
@@ -56,6 +75,44 @@ def _params(cell: CellSpec, profile: str | None = None) -> dict[str, Any]:
     if "method" not in params:
         raise UsageError(f"cell {cell.id}: a servo cell needs params.method")
     return dict(params)
+
+
+def transfer_plan(cell: CellSpec, params: dict[str, Any], profile: Any) -> tuple[Any, Any] | None:
+    """The transfer set's generation spec and the fine-tuning settings of a cell with
+    ``params.transfer`` (None without one); a one-line UsageError for a bad one."""
+    from vsbench.data.generate import make_spec
+    from vsbench.training.transfer import TransferSettings
+
+    if "transfer" not in params:
+        return None
+    given = params["transfer"]
+    if not isinstance(given, dict) or "scene" not in given:
+        raise UsageError(f"cell {cell.id}: params.transfer needs a scene, e.g. {{scene: ur10e}}")
+    unknown = sorted(set(given) - set(TRANSFER_PARAMS))
+    if unknown:
+        raise UsageError(
+            f"cell {cell.id}: unknown transfer param '{unknown[0]}' "
+            f"(allowed: {', '.join(TRANSFER_PARAMS)})"
+        )
+    merged = {**TRANSFER_DEFAULTS, **given}
+    spec = make_spec(
+        scene=merged["scene"],
+        preset=merged["preset"],
+        n=merged["n"],
+        size=profile.image_size,
+        seed=merged["seed"],
+        randomization=merged.get("randomization") or None,
+    )
+    tuning = {k: merged[k] for k in ("epochs", "batch_size", "lr") if k in merged}
+    return spec, TransferSettings(**tuning)
+
+
+def servo_scene(prepared: PreparedCell, params: dict[str, Any]) -> tuple[str, dict[str, Any]]:
+    """The scene a servo cell servos in and its randomization: the transfer set's where the
+    cell has one, else the training set's."""
+    if "transfer" in params:
+        return params["transfer"]["scene"], dict(params["transfer"].get("randomization") or {})
+    return SERVO_SCENE, _scene_randomization(prepared)
 
 
 def check_servo(cell: CellSpec) -> list[str]:
@@ -84,6 +141,9 @@ def check_servo(cell: CellSpec) -> list[str]:
             SuiteDataset(**{"role": "train", **spec})
             if role not in method.datasets:
                 raise UsageError(f"method {params['method']} does not train on '{role}' data")
+        from vsbench.profiles import get_profile
+
+        transfer_plan(cell, params, get_profile("quick"))
     except (UsageError, TypeError, ValueError) as exc:
         return [str(exc).splitlines()[0]]
     return []
@@ -134,6 +194,7 @@ def _scenario_metrics(name: str, summary: dict[str, Any]) -> dict[str, MetricVal
         f"{name}_pe_median": MetricValue(value=pe["median"], n=n),
         f"{name}_converged": MetricValue(value=summary["convergence_rate"], n=n, **rate_ci),
         f"{name}_closer": MetricValue(value=summary["closer_rate"], n=n),
+        f"{name}_blocked": MetricValue(value=summary["blocked_rate"], n=n),
     }
 
 
@@ -168,9 +229,21 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
         seed=cell.seed,
         **fit_settings,
     )
+    transfer = None
+    plan = transfer_plan(cell, params, profile)
+    if plan is not None:
+        from vsbench.data.generate import generate_dataset
+        from vsbench.training.transfer import transfer_heads
+
+        stage("transfer")
+        pairs = generate_dataset(plan[0], workers=profile.data_workers, progress=False)
+        fitted, artifact = artifact, prepared.folder / "transferred"
+        if artifact.exists():
+            shutil.rmtree(artifact)
+        transfer = transfer_heads(fitted, pairs, artifact, settings=plan[1], seed=cell.seed)
     policy = method.policy(artifact, **options)
-    scene_cls = plugins.get("scene", SERVO_SCENE).obj
-    randomization = _scene_randomization(prepared)
+    scene_name, randomization = servo_scene(prepared, params)
+    scene_cls = plugins.get("scene", scene_name).obj
     metrics = {"size_mb": MetricValue(value=weights_bytes(artifact) / 2**20)}
     starts = params.get("starts", DEFAULT_STARTS)
     runs: dict[str, Any] = {}
@@ -198,6 +271,8 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
         "method": method.name,
         "recipe": {"name": recipe, "fit": fit_settings, "policy": options},
         "artifact": str(artifact),
+        "transfer": transfer,
+        "scene": {"name": scene_name, "randomization": randomization},
         "policy": policy.describe(),
         "servo": settings.to_dict(),
         "starts": starts,
