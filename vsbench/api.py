@@ -93,6 +93,7 @@ _LAZY: dict[str, str] = {
     "dataset_key": "vsbench.data.format",
     # domain randomization helpers of scenes
     "degrade_image": "vsbench.scene_randomization",
+    "factor_generators": "vsbench.scene_randomization",
     "gaussian_blur": "vsbench.scene_randomization",
     "random_colour": "vsbench.scene_randomization",
     "scatter": "vsbench.scene_randomization",

@@ -9,6 +9,16 @@ from collections.abc import Sequence
 
 import numpy as np
 
+FACTOR_STREAMS = ("texture", "distractors", "lighting", "fovy", "goal", "noise")
+
+
+def factor_generators(seed: int) -> dict[str, np.random.Generator]:
+    """One generator per randomization factor (``FACTOR_STREAMS``), each from its own stream
+    of ``SeedSequence([seed]).spawn(6)``: switching a factor off leaves the others' draws as
+    they were."""
+    streams = np.random.SeedSequence([int(seed)]).spawn(len(FACTOR_STREAMS))
+    return {name: np.random.default_rng(s) for name, s in zip(FACTOR_STREAMS, streams, strict=True)}
+
 
 def random_colour(rng: np.random.Generator) -> np.ndarray:
     """An RGB colour with uniformly random hue, any saturation and a not-too-dark value."""

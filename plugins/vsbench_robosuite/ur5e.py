@@ -586,20 +586,16 @@ class UR5eScene(Scene):
     # ----------------------------------------------------------------- randomization
 
     def randomize(self, seed: int) -> None:
-        # One stream per factor, so switching a factor off leaves the others' draws unchanged.
-        import numpy as np
+        from vsbench.api import factor_generators
 
-        streams = np.random.SeedSequence([int(seed)]).spawn(6)
-        texture, distractors, lighting, fovy, goal, noise = (
-            np.random.default_rng(s) for s in streams
-        )
+        rng = factor_generators(seed)
         r = self.randomization
-        self._set_goal(goal if r.goal else None)
-        self._set_appearance(texture if r.texture else None)
-        self._set_distractors(distractors if r.distractors else None)
-        self._set_lights(lighting if r.lighting else None)
-        self._set_noise(noise if r.noise else None)
-        jitter = r.fovy_jitter * (2 * fovy.random() - 1) if r.fovy_jitter else 0.0
+        self._set_goal(rng["goal"] if r.goal else None)
+        self._set_appearance(rng["texture"] if r.texture else None)
+        self._set_distractors(rng["distractors"] if r.distractors else None)
+        self._set_lights(rng["lighting"] if r.lighting else None)
+        self._set_noise(rng["noise"] if r.noise else None)
+        jitter = r.fovy_jitter * (2 * rng["fovy"].random() - 1) if r.fovy_jitter else 0.0
         self.current_fovy = self.fovy + jitter
         self.model.cam_fovy[self._camera] = self.current_fovy
 
