@@ -184,6 +184,11 @@ class Scene:
         self.randomization = Randomization.parse(randomization)
         self.size = size
 
+    @classmethod
+    def check_randomization(cls, randomization: Randomization) -> None:
+        """Raise a one-line UsageError for a randomization this scene cannot apply (this
+        default: it applies every factor). Checked before a dataset renders or a scene builds."""
+
     def intrinsics(self) -> np.ndarray:
         """The 3×3 pinhole camera matrix K for images of ``size``×``size`` pixels.
 

@@ -152,12 +152,7 @@ class UR10eScene(TabletopScene):
         size: int = 64,
     ) -> None:
         parsed = Randomization.parse(randomization)
-        if parsed.fovy_jitter:
-            raise UsageError(
-                f"scene ur10e: randomization fovy_jitter={parsed.fovy_jitter:g} is not supported "
-                "(the arm's camera has one fixed lens; allowed: texture, distractors, lighting, "
-                "goal, noise, shadows)"
-            )
+        self.check_randomization(parsed)
         import numpy as np
 
         super().__init__(seed=seed, randomization=parsed, size=size, fovy=CAMERA_FOVY)
@@ -173,6 +168,15 @@ class UR10eScene(TabletopScene):
         self._collision_pairs, self._table_pairs = self._pairs_to_check()
         self.home = self._solve(self.nominal_pose(), np.array(HOME_GUESS))[0]
         self._episode_q = np.zeros((0, 6))
+
+    @classmethod
+    def check_randomization(cls, randomization: Randomization) -> None:
+        if randomization.fovy_jitter:
+            raise UsageError(
+                f"scene ur10e: randomization fovy_jitter={randomization.fovy_jitter:g} is not "
+                "supported (the arm's camera has one fixed lens; allowed: texture, distractors, "
+                "lighting, goal, noise, shadows)"
+            )
 
     # ----------------------------------------------------------------- model
 

@@ -137,6 +137,8 @@ def make_spec(
     if domain not in fmt.DOMAINS:
         raise UsageError(f"unknown domain '{domain}' (allowed: {', '.join(fmt.DOMAINS)})")
     cls = scene_class(scene)
+    parsed = Randomization.parse(randomization)
+    cls.check_randomization(parsed)  # before anything renders
     return DatasetSpec(
         scene=scene,
         scene_version=str(getattr(cls, "version", "1")),
@@ -146,7 +148,7 @@ def make_spec(
         n=n,
         size=size,
         seed=int(seed),
-        randomization=Randomization.parse(randomization),
+        randomization=parsed,
         shard_size=shard_size,
     )
 

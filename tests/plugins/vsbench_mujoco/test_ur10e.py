@@ -3,6 +3,7 @@ arm reports when it cannot follow, and closed-loop servo with the oracle."""
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from collections.abc import Iterator
@@ -218,3 +219,15 @@ def test_the_oracle_converges_from_the_real_world_range(arm: Scene) -> None:
     assert summary["blocked_rate"] == 0.0
     assert summary["convergence_rate"] == 1.0
     assert summary["final_pe"]["mean"] < 1e-3
+
+
+def test_the_servo_command_starts_from_the_real_range_with_ten_episodes(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from vsbench.cli import main
+
+    argv = ["servo", "--scene", "ur10e", "--method", "oracle", "--size", str(SIZE)]
+    assert main([*argv, "--steps", "30", "--workers", "1", "--json"]) == 0
+    run = json.loads(capsys.readouterr().out)
+    assert run["scenario"] == "real" and run["summary"]["n"] == 10
+    assert run["scene"]["arm"] == "ur10e" and run["summary"]["blocked_rate"] == 0.0

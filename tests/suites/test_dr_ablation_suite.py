@@ -1,0 +1,104 @@
+"""The dr_ablation suite: one randomization factor off per row, a transfer to the UR10e, and a
+servo on the arm; the transfer param's checks."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from vsbench.suites.spec import CellSpec, load_spec
+
+SUITES = Path(__file__).parents[2] / "suites"
+
+
+def test_each_row_turns_one_factor_off_and_nothing_else() -> None:
+    from vsbench.suites.servo_task import _params, check_servo
+
+    spec = load_spec(SUITES / "dr_ablation.yaml")
+    cells = {cell.id: cell for cell in spec.all_cells()}
+    assert list(cells) == ["full", "no_texture", "no_distractors", "no_lighting"]
+    assert all(check_servo(cell) == [] for cell in cells.values())
+    # Model, recipe, schedule and the arm's side are the same in every row.
+    settings = {
+        json.dumps([c.encoder, c.recipe, c.seed, _params(c, "quick")], sort_keys=True)
+        for c in cells.values()
+    }
+    assert len(settings) == 1
+    params = _params(cells["full"], "quick")
+    assert params["transfer"]["scene"] == "ur10e" and params["scenarios"] == ["real"]
+    assert "randomization" not in params["transfer"]  # the arm's world fully randomized
+    off = {
+        cell_id: {k for k, v in spec.datasets[cell.train].randomization.items() if v is False}
+        for cell_id, cell in cells.items()
+    }
+    assert off == {
+        "full": set(),
+        "no_texture": {"texture"},
+        "no_distractors": {"distractors"},
+        "no_lighting": {"lighting"},
+    }
+    others = {
+        json.dumps({**spec.datasets[c.train].model_dump(), "randomization": None}, sort_keys=True)
+        for c in cells.values()
+    }
+    assert len(others) == 1  # the same scene, preset and seed
+
+
+@pytest.mark.parametrize(
+    ("transfer", "message"),
+    [
+        ({"preset": "real"}, r"params\.transfer needs a scene"),
+        ({"scene": "ur10e", "pairs": 100}, r"unknown transfer param 'pairs' \(allowed: scene,"),
+        ({"scene": "ur11"}, r"unknown scene 'ur11'"),
+        ({"scene": "ur10e", "randomization": "fovy_jitter=2"}, r"fovy_jitter"),
+    ],
+)
+def test_a_bad_transfer_is_one_line_naming_it(transfer: dict, message: str) -> None:
+    import re
+
+    from vsbench.suites.servo_task import check_servo
+
+    cell = CellSpec(
+        id="arm", task="servo", train="lsd", val=None, test=None,
+        params={"method": "lsd_only", "transfer": transfer},
+    )  # fmt: skip
+    problems = check_servo(cell)
+    assert len(problems) == 1 and re.search(message, problems[0]), problems
+
+
+@pytest.fixture
+def home(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    monkeypatch.setenv("VSBENCH_HOME", str(tmp_path / "home"))
+    return tmp_path / "home"
+
+
+def test_a_row_fine_tunes_on_arm_pairs_and_servos_the_arm(home: Path, tmp_path: Path) -> None:
+    from vsbench.profiles import get_profile
+    from vsbench.suites import datasets
+    from vsbench.suites.runner import PreparedCell, cell_config
+    from vsbench.suites.servo_task import run_servo
+
+    spec = load_spec(SUITES / "dr_ablation.yaml")
+    profile = get_profile("smoke")
+    cell = next(c for c in spec.all_cells() if c.id == "no_texture")
+    train = datasets.ensure(spec.datasets[cell.train], profile).path
+    prepared = PreparedCell(
+        "dr_ablation", 1, profile, cell, "key", tmp_path, {"train": train},
+        cell_config(spec, profile, cell),
+    )  # fmt: skip
+    stages: list[str] = []
+    metrics, provenance = run_servo(prepared, stages.append)
+    assert stages == ["train", "transfer", "servo real"]
+    assert provenance["scene"] == {"name": "ur10e", "randomization": {}}
+    assert provenance["transfer"]["pairs"] == 100 and provenance["transfer"]["fine_tuned"] == [
+        "lsd"
+    ]
+    tuned = json.loads((tmp_path / "transferred" / "lsd" / "train.json").read_text())
+    assert tuned["provenance"]["heads_only"] is True
+    run = json.loads((tmp_path / "servo-real.json").read_text())
+    assert run["scene"]["arm"] == "ur10e" and run["scenario"] == "real"
+    assert run["scene"]["randomization"]["texture"] is True  # the arm's world, not the training's
+    assert len(run["episodes"]) == 10  # the paper's count outside the quick profile
+    assert 0.0 <= metrics["real_blocked"].value <= 1.0 and metrics["real_blocked"].n == 10
