@@ -4,7 +4,9 @@ servo on the arm; the transfer param's checks."""
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -68,26 +70,12 @@ def test_a_bad_transfer_is_one_line_naming_it(transfer: dict, message: str) -> N
     assert len(problems) == 1 and re.search(message, problems[0]), problems
 
 
-@pytest.fixture
-def home(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    monkeypatch.setenv("VSBENCH_HOME", str(tmp_path / "home"))
-    return tmp_path / "home"
-
-
-def test_a_row_fine_tunes_on_arm_pairs_and_servos_the_arm(home: Path, tmp_path: Path) -> None:
-    from vsbench.profiles import get_profile
-    from vsbench.suites import datasets
-    from vsbench.suites.runner import PreparedCell, cell_config
+def test_a_row_fine_tunes_on_arm_pairs_and_servos_the_arm(
+    prepare_servo_cell: Callable[[str, str], Any], tmp_path: Path
+) -> None:
     from vsbench.suites.servo_task import run_servo
 
-    spec = load_spec(SUITES / "dr_ablation.yaml")
-    profile = get_profile("smoke")
-    cell = next(c for c in spec.all_cells() if c.id == "no_texture")
-    train = datasets.ensure(spec.datasets[cell.train], profile).path
-    prepared = PreparedCell(
-        "dr_ablation", 1, profile, cell, "key", tmp_path, {"train": train},
-        cell_config(spec, profile, cell),
-    )  # fmt: skip
+    prepared = prepare_servo_cell("dr_ablation", "no_texture")
     stages: list[str] = []
     metrics, provenance = run_servo(prepared, stages.append)
     assert stages == ["train", "transfer", "servo real"]

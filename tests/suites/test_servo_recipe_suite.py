@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
-
-import pytest
+from typing import Any
 
 from vsbench.suites.spec import load_spec
 
@@ -50,32 +50,14 @@ def test_each_row_adds_one_change_to_the_paper_recipe() -> None:
     assert spec.datasets["lsd"].randomization == {"goal": False}
 
 
-@pytest.fixture
-def home(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    monkeypatch.setenv("VSBENCH_HOME", str(tmp_path / "home"))
-    return tmp_path / "home"
-
-
-def test_paper_row_trains_and_servos_as_the_paper_says(home: Path, tmp_path: Path) -> None:
+def test_paper_row_trains_and_servos_as_the_paper_says(
+    prepare_servo_cell: Callable[[str, str], Any], tmp_path: Path
+) -> None:
     from vsbench.profiles import get_profile
-    from vsbench.suites import datasets
-    from vsbench.suites.runner import PreparedCell, cell_config
     from vsbench.suites.servo_task import run_servo
 
-    spec = load_spec(SUITES / "servo_recipe.yaml")
     profile = get_profile("smoke")
-    cell = next(c for c in spec.all_cells() if c.id == "paper")
-    train = datasets.ensure(spec.datasets["lsd"], profile).path
-    prepared = PreparedCell(
-        "servo_recipe",
-        1,
-        profile,
-        cell,
-        "key",
-        tmp_path,
-        {"train": train},
-        cell_config(spec, profile, cell),
-    )
+    prepared = prepare_servo_cell("servo_recipe", "paper")
     metrics, provenance = run_servo(prepared, lambda stage: None)
     assert provenance["recipe"]["name"] == "paper"
     assert provenance["policy"]["calibrate_bias"] is False
