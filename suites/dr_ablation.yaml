@@ -68,7 +68,7 @@ metrics:
   real_blocked: {label: blocked by the arm, direction: down, format: .0f, scale: 100, unit: "%", group: real, short: blocked}
 
 columns: [real_pe, real_re, real_pe_median, real_converged, real_blocked]
-latex_columns: [real_pe, real_re, real_converged]
+latex_columns: [real_pe, real_re]
 
 paper:
   full: {real_pe: 0.011, real_re: 0.051}

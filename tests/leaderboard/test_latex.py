@@ -221,3 +221,15 @@ def test_a_group_stands_side_by_side_and_latex_columns_are_columns(tmp_path):
         load_spec(path)
     path.write_text(json.dumps(spec_with(columns=["a", "c", "b"], latex_columns=["b", "a"])))
     assert load_spec(path).latex_columns == ["b", "a"]
+
+
+def test_a_board_takes_the_registered_suites_layout_of_the_same_version():
+    from vsbench.leaderboard.publish import current_presentation
+    from vsbench.suites.runner import suite_files
+
+    registered = load_spec(suite_files()["cnn_design"][0])
+    ran = registered.model_copy(update={"latex_columns": ["rl"]})
+    assert current_presentation(ran).latex_columns == registered.latex_columns != ["rl"]
+    # Results of another version keep their own layout.
+    older = ran.model_copy(update={"version": registered.version + 1})
+    assert current_presentation(older).latex_columns == ["rl"]

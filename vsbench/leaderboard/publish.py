@@ -35,6 +35,7 @@ def load_board(name: str, profile: str = "quick", results: Path | None = None) -
     spec = SuiteSpec.model_validate(json.loads(spec_file.read_text()))
     if spec.name != name:
         raise UsageError(f"{folder} holds results of suite '{spec.name}', not '{name}'")
+    spec = current_presentation(spec)
     results_list = [r for r in load_results(folder) if r.suite == name]
     profiles = {r.profile for r in results_list}
     shown = profiles.pop() if len(profiles) == 1 else profile
@@ -46,6 +47,22 @@ PUBLISHED_FIELDS = ("name", "profile", "primary_metric", "metrics", "columns", "
 # Presentation fields of the suite spec that a NAME.json published before they existed lacks.
 PRESENTATION_FIELDS = ("latex_columns", "latex_spread")
 METRIC_PRESENTATION_FIELDS = ("group", "short")
+
+
+def current_presentation(spec: SuiteSpec) -> SuiteSpec:
+    """The spec a suite ran with, laid out as the registered suite of its name and version
+    lays it out now (``PRESENTATION_FIELDS``: which columns the LaTeX table shows, ...). How
+    a board is laid out may change after a run without a rerun; what it measured may not, so a
+    registered spec of another version changes nothing."""
+    from vsbench.suites.runner import suite_files
+
+    known = suite_files().get(spec.name)
+    if known is None:
+        return spec
+    current = load_spec(known[0])
+    if current.version != spec.version or not set(current.latex_columns) <= set(spec.columns):
+        return spec
+    return spec.model_copy(update={key: getattr(current, key) for key in PRESENTATION_FIELDS})
 
 
 def load_published(path: Path) -> tuple[table.Leaderboard, list[str]]:
