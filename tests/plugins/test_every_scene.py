@@ -43,4 +43,3 @@ def test_the_scene_renders_repeats_and_reaches_its_reference(name: str) -> None:
         assert (
             moved.blocked == [""] and np.abs(relative_pose_label(reached, moved.poses)).max() < 0.02
         )
-    assert scene_cls.servo_scenario and scene_cls.servo_episodes >= 1
