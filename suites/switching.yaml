@@ -86,9 +86,13 @@ cells:
     val: null
     test: null
     params: {<<: *switching, method: meta_switch}
-    # 2 epochs of meta steps over the smallest task's support half, as comb and implicit_switch
-    # see LSD + SSD for 2 epochs; then each head's fine-tuning for the profile's fine-tune epoch.
-    profile_params: {quick: {episodes: 100, fit: {epochs: 2}}}
+    # From random init, 2 epochs of meta steps (376) learnt no more than the mean pose and a
+    # chance classifier (docs/servo.md): on the quick profile meta-training starts from the LSD
+    # regressor of lsd_only and the switches (4 epochs, trained once for all three), then runs
+    # 2 epochs of meta steps over the smallest task's support half, as comb and
+    # implicit_switch see LSD + SSD for 2 epochs; then each head's fine-tuning for the
+    # profile's fine-tune epoch.
+    profile_params: {quick: {episodes: 100, fit: {epochs: 2, warm_start_epochs: 4}}}
 
 metrics:
   # MiB (2^20 bytes) of the saved weights (the key keeps version 1's name, which published

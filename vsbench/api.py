@@ -68,6 +68,8 @@ _LAZY: dict[str, str] = {
     "channel_stats": "vsbench.training.data",
     "SwappedAndZeroPairs": "vsbench.training.data",
     "library_output": "vsbench.quiet",
+    "shared_training": "vsbench.training.shared",
+    "shared_pose_training": "vsbench.training.shared",
     # meta-learning and freezing parts of a model
     "MAML": "vsbench.training.maml",
     "MetaTask": "vsbench.training.maml",

@@ -31,7 +31,7 @@ MAML_RECIPES = {
             "swap_fraction": 0.4,
             "zero_fraction": 0.1,
             "first_order": True,
-            "initial_s": "balanced",
+            "initial_s": "gradients",
         },
         policy={"calibrate_bias": True, "symmetric": True},
     ),
@@ -66,16 +66,17 @@ class MetaSwitch(Method):
         encoder: str = DEFAULT_ENCODER,
         seed: int = 0,
         meta_steps: int | None = None,
-        alpha: float = 0.01,
+        alpha: float = 0.001,
         inner_steps: int = 1,
         first_order: bool = True,
-        initial_s: str = "balanced",
+        initial_s: str = "gradients",
         head_epochs: int | None = None,
         head_lr: float | None = None,
         swap_fraction: float = 0.4,
         zero_fraction: float = 0.1,
         max_train_pairs: int | None = None,
         precision: str = "auto",
+        warm_start_epochs: int | None = None,
         **schedule: Any,
     ) -> Path:
         """Meta-train, fine-tune each head, write the artifact into ``out``.
@@ -83,19 +84,36 @@ class MetaSwitch(Method):
         ``meta_steps``: meta steps (default: the schedule's ``epochs`` times the meta batches
         that cover the smallest task's support half once). ``alpha``: the inner SGD step size;
         ``inner_steps``: inner steps per task and meta step; ``first_order``: FOMAML (no
-        second-order terms). ``initial_s``: the starting task weights sᵢ, ``balanced`` (the
-        log of each task's loss when untrained), ``reference`` (the reference code's −6,
-        −12, 0) or ``zero``. ``head_epochs``: epochs of each head's fine-tuning alone
+        second-order terms). ``initial_s``: the starting task weights sᵢ, ``gradients`` (the
+        log of each task's gradient norm on the encoder at the start), ``balanced`` (the log
+        of each task's loss when untrained), ``reference`` (the reference code's −6, −12, 0)
+        or ``zero``. ``head_epochs``: epochs of each head's fine-tuning alone
         (default: the schedule's ``finetune_epochs``; 0 skips it), at ``head_lr`` (default:
         the schedule's ``lr``). ``swap_fraction`` / ``zero_fraction``: as in ``train``;
-        ``max_train_pairs``: a seeded subset of each training set. ``schedule``: fields of the
-        profile's training schedule (``batch_size`` is each support and query batch, per
-        task; ``lr`` the meta learning rate; ``loss`` the pose loss).
+        ``max_train_pairs``: a seeded subset of each training set. ``warm_start_epochs``:
+        start from the LSD regressor that lsd_only trains with ``epochs`` set to it (the same
+        loss, pair fractions, seed and data; trained once and shared with lsd_only and the
+        switches), its pose head on both pose heads; the meta learning rate and ``head_lr``
+        then default to the schedule's ``finetune_lr``. ``schedule``: fields of the profile's training
+        schedule (``batch_size`` is each support and query batch, per task; ``lr`` the meta
+        learning rate; ``loss`` the pose loss).
         """
-        from vsbench_maml.training import MetaSettings, check_settings, meta_train
+        from vsbench_maml.training import (
+            MetaSettings,
+            check_settings,
+            check_warm_start,
+            meta_train,
+            warm_start_regressor,
+        )
 
         self.require_data(data)
+        check_warm_start(warm_start_epochs)
         plan = profile.training.with_overrides(**schedule)
+        if warm_start_epochs and schedule.get("lr") is None:
+            # Adam's first steps move every weight by about lr: at 1e-4 one step took a trained
+            # LSD regressor's training loss from 0.010 to 0.18; at 1e-5 it held (docs/servo.md).
+            plan = plan.with_overrides(lr=plan.finetune_lr)
+            head_lr = plan.finetune_lr if head_lr is None else head_lr
         settings = MetaSettings(
             meta_steps=meta_steps,
             batch_size=plan.batch_size,
@@ -115,7 +133,22 @@ class MetaSwitch(Method):
         )
         check_settings(settings)
         out = Path(out)
-        meta_train(encoder, data, out / NETWORK, profile, seed, settings, plan)
+        if not warm_start_epochs:
+            meta_train(encoder, data, out / NETWORK, profile, seed, settings, plan)
+        else:
+            pose_settings = {
+                "loss": plan.loss,
+                "swap_fraction": swap_fraction,
+                "zero_fraction": zero_fraction,
+                "epochs": warm_start_epochs,
+            }
+            with warm_start_regressor(encoder, data["lsd"], out, profile, seed, pose_settings) as (
+                start,
+                identity,
+            ):
+                meta_train(
+                    encoder, data, out / NETWORK, profile, seed, settings, plan, (start, identity)
+                )
         return self.write_artifact(out, {"encoder": encoder, "networks": [NETWORK]})
 
     def policy(

@@ -17,10 +17,13 @@ folder (``best.safetensors`` + ``best.json``) with a ``meta.json`` record beside
 
 from __future__ import annotations
 
+import contextlib
 import math
+import shutil
 import signal
 import time
 import warnings
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -37,7 +40,7 @@ POSE_TASKS = ("lsd", "ssd")
 TASKS = ("lsd", "ssd", "mode")
 # The reference code's starting sᵢ. Only the ``reference`` choice of ``initial_s`` uses them.
 REFERENCE_S = {"lsd": -6.0, "ssd": -12.0, "mode": 0.0}
-INITIAL_S = ("balanced", "reference", "zero")
+INITIAL_S = ("gradients", "balanced", "reference", "zero")
 META_FILE = "meta.json"
 
 
@@ -178,23 +181,99 @@ def domain_loss(logits: torch.Tensor, domain: torch.Tensor) -> torch.Tensor:
     return torch.nn.functional.cross_entropy(logits.float(), domain)
 
 
-def initial_log_vars(choice: str, losses: dict[str, Any], labels: dict[str, np.ndarray]) -> dict:
+def initial_log_vars(
+    choice: str,
+    losses: dict[str, Any],
+    labels: dict[str, np.ndarray],
+    gradient_norms: dict[str, float] | None = None,
+) -> dict:
     """The starting sᵢ per task: ``zero``; ``reference`` (the reference code's); ``balanced``:
     the log of the loss of an untrained task (the pose loss of the training mean label, the
     cross-entropy of equal logits, log 2), where sᵢ would settle for it, so that every
-    weighted task starts at weight·loss = 1."""
+    weighted task starts at weight·loss = 1; ``gradients``: the log of the norm of each
+    task's gradient on the encoder at the start (``gradient_norms``), so that every weighted
+    task starts pulling on the shared encoder equally hard."""
     import torch
 
     if choice == "zero":
         return dict.fromkeys(TASKS, 0.0)
     if choice == "reference":
         return dict(REFERENCE_S)
+    if choice == "gradients":
+        if gradient_norms is None:
+            raise ValueError("initial_s 'gradients' needs the tasks' gradient norms")
+        return {task: math.log(max(gradient_norms[task], 1e-12)) for task in TASKS}
     start = {"mode": math.log(math.log(2.0))}
     for task in POSE_TASKS:
         label = torch.from_numpy(np.asarray(labels[task], dtype=np.float32))
         constant = label.mean(0, keepdim=True).expand_as(label)
         start[task] = math.log(max(float(losses[task](constant, label)), 1e-12))
     return start
+
+
+def encoder_gradient_norms(
+    model: Any, losses: dict[str, Any], splits: dict[str, Any], batches: dict[str, Any]
+) -> dict[str, float]:
+    """Per task, the norm of its loss's gradient on the encoder's trainable parameters, on
+    its support batch of ``batches`` (a meta batch), in training mode; the BatchNorm
+    statistics are put back as they were, so the measurement leaves no trace."""
+    import torch
+
+    saved = {name: buffer.clone() for name, buffer in model.named_buffers()}
+    shared = [p for p in model.encoder.parameters() if p.requires_grad]
+    norms = {}
+    for task in TASKS:
+        inputs, target = splits[task](batches[task][0])
+        loss = losses[task](model(*inputs)[task], target)
+        grads = torch.autograd.grad(loss, shared, allow_unused=True)
+        norms[task] = math.sqrt(sum(float((g.float() ** 2).sum()) for g in grads if g is not None))
+    with torch.no_grad():
+        for name, buffer in model.named_buffers():
+            buffer.copy_(saved[name])
+    return norms
+
+
+def check_warm_start(epochs: Any) -> None:
+    """A one-line UsageError unless ``epochs`` is None, 0 or a positive integer."""
+    if epochs is not None and (not _is_int(epochs) or epochs < 0):
+        raise UsageError(
+            f"meta_switch: warm_start_epochs must be an integer >= 1 (or 0: none), got {epochs!r}"
+        )
+
+
+@contextlib.contextmanager
+def warm_start_regressor(
+    encoder: str, lsd: Path, out: Path, profile: Profile, seed: int, settings: dict[str, Any]
+) -> Iterator[tuple[Path, dict[str, Any]]]:
+    """The LSD regressor to start from, trained (or reused) as lsd_only trains it with
+    ``settings``: yields ``(its run folder, its identity)``, a copy beside the artifact that
+    is removed afterwards (the artifact holds the meta network alone)."""
+    from vsbench.api import shared_pose_training
+
+    folder = Path(out) / "warm_start"
+    try:
+        identity = shared_pose_training(encoder, lsd, folder, profile, seed, **settings)
+        yield folder, identity
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def warm_start(model: Any, encoder: str, run: Path) -> None:
+    """Start ``model`` from the pose regressor in run folder ``run`` (same encoder, one
+    ``pose`` head): its encoder and input normalization, and its pose head for both pose
+    heads; the classifier head keeps its fresh weights."""
+    from vsbench.api import load_checkpoint
+
+    source, _ = load_checkpoint(run, encoder=encoder)
+    if "pose" not in source.heads:
+        raise UsageError(
+            f"meta_switch: warm start {run} has heads {sorted(source.heads)}; it needs 'pose'"
+        )
+    model.encoder.load_state_dict(source.encoder.state_dict())
+    for task in POSE_TASKS:
+        model.heads[task].load_state_dict(source.heads["pose"].state_dict())
+    model.input_mean.copy_(source.input_mean)
+    model.input_std.copy_(source.input_std)
 
 
 def _loggers(run: Path, stage: str) -> list[Any]:
@@ -260,9 +339,11 @@ def meta_train(
     seed: int,
     settings: MetaSettings,
     schedule: Any,
+    init_from: tuple[Path, dict[str, Any]] | None = None,
 ) -> dict[str, Any]:
     """Meta-train, fine-tune each head and save the network into run folder ``run``; returns
-    the record also written to ``run/meta.json``."""
+    the record also written to ``run/meta.json``. ``init_from``: ``(run folder, identity)``
+    of a pose regressor to start from (``warm_start``)."""
     import pytorch_lightning as pl
     import torch
 
@@ -301,38 +382,22 @@ def meta_train(
     mean, std = channel_stats(raw["mode"], schedule.norm_samples, seed)
     image_size = int(np.asarray(lsd[0][0]).shape[0])
 
+    # A warm start replaces the encoder's weights: no backbone weights to look for.
     model = create_model(
         encoder,
         HEADS,
-        pretrained=schedule.pretrained,
+        pretrained=schedule.pretrained and init_from is None,
         allow_random_init=schedule.allow_random_init,
     )
     model.set_normalization(mean, std)
+    if init_from is not None:
+        warm_start(model, encoder, init_from[0])
     model = model.to(memory_format=torch.channels_last)
 
     losses: dict[str, Any] = {task: PoseLoss(settings.loss) for task in POSE_TASKS}
     losses["mode"] = domain_loss
     labels = {task: raw[task].labels for task in POSE_TASKS}
-    start_s = initial_log_vars(settings.initial_s, losses, labels)
-    tasks = [
-        MetaTask(
-            task,
-            losses[task],
-            output=task,
-            initial_log_var=start_s[task],
-            split=_domain_split if task == "mode" else _pose_split,
-        )
-        for task in TASKS
-    ]
-    meta = MetaLearning(
-        model,
-        tasks,
-        alpha=settings.alpha,
-        steps=settings.inner_steps,
-        first_order=settings.first_order,
-        lr=settings.lr,
-        weight_decay=settings.weight_decay,
-    )
+    splits = {task: _domain_split if task == "mode" else _pose_split for task in TASKS}
     # Batch size per task: at most the half of the smallest task, so a tiny dataset still runs.
     smallest_half = min(len(datasets[task]) for task in TASKS) // 2
     batch_size = min(settings.batch_size, smallest_half)
@@ -346,6 +411,29 @@ def meta_train(
         seed=seed,
         collate=collate_pairs,
         num_workers=schedule.num_workers,
+    )
+    norms = None
+    if settings.initial_s == "gradients":
+        norms = encoder_gradient_norms(model, losses, splits, loader.dataset[0])
+    start_s = initial_log_vars(settings.initial_s, losses, labels, norms)
+    tasks = [
+        MetaTask(
+            task,
+            losses[task],
+            output=task,
+            initial_log_var=start_s[task],
+            split=splits[task],
+        )
+        for task in TASKS
+    ]
+    meta = MetaLearning(
+        model,
+        tasks,
+        alpha=settings.alpha,
+        steps=settings.inner_steps,
+        first_order=settings.first_order,
+        lr=settings.lr,
+        weight_decay=settings.weight_decay,
     )
     with library_output(run / "logs" / "lightning.log"):
         _fit(_trainer(run, "meta", 1, precision), meta, loader)
@@ -385,8 +473,10 @@ def meta_train(
         "profile": profile.name,
         "settings": {**asdict(settings), "batch_size": batch_size, "meta_steps": meta_steps},
         "initial_s": start_s,
+        "initial_gradient_norms": norms,
         "learned_s": learned_s,
         "train_pairs": {task: len(raw[task]) for task in TASKS},
+        "warm_start": None if init_from is None else init_from[1],
         "label_mean": {
             task: np.asarray(raw[task].labels, dtype=np.float64).mean(0).tolist()
             for task in POSE_TASKS

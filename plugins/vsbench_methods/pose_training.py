@@ -1,6 +1,6 @@
-"""How the learned methods train their pose networks: the recipe's defaults, one regressor
-(trained once and shared, see ``training_cache``), the LSD-then-SSD pair of a switch, and
-LSD + SSD joined into one dataset."""
+"""How the learned methods train their pose networks: the recipe's defaults, the LSD-then-SSD
+pair of a switch, and LSD + SSD joined into one dataset. Every pose regressor is trained once
+and shared by the methods that ask for the same one (``vsbench.api.shared_pose_training``)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,6 @@ from pathlib import Path
 from typing import Any
 
 from vsbench.api import Profile, Recipe, content_key, datasets_dir
-from vsbench_methods.training_cache import shared_training
 
 DEFAULT_ENCODER = "ours_resnet18"
 
@@ -57,50 +56,6 @@ def without_none(settings: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in settings.items() if v is not None}
 
 
-def train_pose(
-    encoder: str,
-    data: Path,
-    out: Path,
-    profile: Profile,
-    seed: int,
-    init_from: tuple[Path, dict[str, Any]] | None = None,
-    **settings: Any,
-) -> dict[str, Any]:
-    """Train (or reuse, see ``shared_training``) a pose regressor into run folder ``out``.
-
-    ``init_from``: ``(run folder, its identity)`` of a regressor to start from. Returns the
-    identity of this training, for a later one to start from it."""
-    from vsbench.api import dataset_key
-
-    identity = {
-        "kind": "pose",
-        "encoder": encoder,
-        "data": dataset_key(data),
-        "schedule": profile.training.to_dict(),
-        "seed": seed,
-        "settings": {k: str(v) if isinstance(v, Path) else v for k, v in settings.items()},
-        "init_from": None if init_from is None else init_from[1],
-    }
-    start = None if init_from is None else init_from[0]
-
-    def run(folder: Path) -> None:
-        from vsbench.api import train
-
-        train(
-            encoder,
-            data,
-            folder,
-            schedule=profile.training,
-            seed=seed,
-            progress=False,
-            init_from=start,
-            **settings,
-        )
-
-    shared_training(identity, out, run)
-    return identity
-
-
 def train_lsd_then_ssd(
     encoder: str,
     data: dict[str, Path],
@@ -115,10 +70,14 @@ def train_lsd_then_ssd(
     fine-tuned from the LSD one when ``ssd_from_lsd`` (from scratch at CPU scale, the SSD
     regressor barely learns: its small labels carry little signal), for ``ssd_epochs``
     (default: the schedule's)."""
-    lsd = train_pose(encoder, data["lsd"], out / "lsd", profile, seed, **settings)
+    from vsbench.api import shared_pose_training
+
+    lsd = shared_pose_training(encoder, data["lsd"], out / "lsd", profile, seed, **settings)
     start = (out / "lsd", lsd) if ssd_from_lsd else None
     ssd_settings = without_none({**settings, "epochs": ssd_epochs or settings.get("epochs")})
-    train_pose(encoder, data["ssd"], out / "ssd", profile, seed + 1, start, **ssd_settings)
+    shared_pose_training(
+        encoder, data["ssd"], out / "ssd", profile, seed + 1, start, **ssd_settings
+    )
 
 
 def combined(lsd: Path, ssd: Path) -> Path:

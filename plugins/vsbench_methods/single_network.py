@@ -14,7 +14,6 @@ from vsbench_methods.pose_training import (
     DEFAULT_ENCODER,
     POSE_RECIPES,
     combined,
-    train_pose,
     with_recipe,
 )
 
@@ -43,7 +42,10 @@ class SingleNetworkMethod(Method):
         self.require_data(data)
         out = Path(out)
         pairs = data["lsd"] if self.datasets == ("lsd",) else combined(data["lsd"], data["ssd"])
-        train_pose(encoder, pairs, out / self.network, profile, seed, **with_recipe(settings))
+        from vsbench.api import shared_pose_training
+
+        network = out / self.network
+        shared_pose_training(encoder, pairs, network, profile, seed, **with_recipe(settings))
         return self.write_artifact(out, {"encoder": encoder, "networks": [self.network]})
 
     def policy(

@@ -299,3 +299,104 @@ def test_head_finetuning_moves_only_the_heads(data: dict[str, Path], tmp_path: P
     for head in ("mode", "lsd", "ssd"):
         names = [name for name in before if name.startswith(f"heads.{head}.")]
         assert any(not before[name].equal(after[name]) for name in names), head
+
+
+def test_warm_start_reuses_lsd_onlys_regressor_and_starts_from_it(
+    data: dict[str, Path], tmp_path: Path
+) -> None:
+    """lsd_only fits first; meta_switch with ``warm_start_epochs`` equal to its ``epochs`` then
+    trains no regressor of its own (the shared networks folder gains nothing), starts from that
+    one (with no meta steps to move them, its encoder and both pose heads are lsd_only's), and
+    keeps nothing but the meta network in its artifact."""
+    from safetensors.torch import load_file
+
+    from vsbench import recipes
+    from vsbench.api import vsbench_home
+
+    profile = get_profile("smoke")
+    lsd_fit, _ = recipes.resolve(type(_method("lsd_only")), "vsbench", {"epochs": 1})
+    lsd_only = _method("lsd_only").fit(
+        data, tmp_path / "lsd_only", encoder=ENCODER, profile=profile, seed=0, **lsd_fit
+    )
+    networks = sorted((vsbench_home() / "networks").iterdir())
+    artifact = _fit(
+        data,
+        tmp_path / "meta",
+        "vsbench",
+        warm_start_epochs=1,
+        head_epochs=0,
+        alpha=1e-12,
+        lr=1e-12,
+        weight_decay=0.0,
+    )
+    assert sorted((vsbench_home() / "networks").iterdir()) == networks
+    assert sorted(p.name for p in artifact.iterdir()) == ["meta", "method.json"]
+
+    source = load_file(str(lsd_only / "lsd" / "best.safetensors"))
+    started = load_file(str(artifact / "meta" / "best.safetensors"))
+    for name, value in source.items():
+        if name.startswith("encoder.") and "running" not in name and "num_batches" not in name:
+            assert np.allclose(started[name].numpy(), value.numpy(), atol=1e-6), name
+        if name.startswith("heads.pose."):
+            for head in ("lsd", "ssd"):
+                twin = name.replace("heads.pose.", f"heads.{head}.")
+                assert np.allclose(started[twin].numpy(), value.numpy(), atol=1e-6), twin
+    record = json.loads((artifact / "meta" / "meta.json").read_text())
+    assert record["warm_start"]["settings"]["epochs"] == 1
+    # Without a learning rate given, a warm start meta-trains at the schedule's fine-tune rate.
+    assert _fit_lr(data, tmp_path / "default_lr") == profile.training.finetune_lr
+
+
+def _fit_lr(data: dict[str, Path], out: Path) -> float:
+    artifact = _fit(data, out, "vsbench", warm_start_epochs=1, head_epochs=0)
+    return json.loads((artifact / "meta" / "meta.json").read_text())["settings"]["lr"]
+
+
+def test_a_bad_warm_start_is_a_one_line_error(data: dict[str, Path], tmp_path: Path) -> None:
+    with pytest.raises(UsageError) as caught:
+        _fit(data, tmp_path / "bad", "vsbench", warm_start_epochs=-1)
+    assert "warm_start_epochs must be an integer >= 1 (or 0: none), got -1" in str(caught.value)
+    assert not (tmp_path / "bad").exists()
+
+
+def test_gradient_initial_s_is_the_log_of_each_tasks_encoder_gradient_norm(
+    artifacts: dict[str, Path],
+) -> None:
+    """The vsbench recipe starts each sᵢ at the log of its task's gradient norm on the encoder,
+    so each weighted gradient starts at norm 1; the norms are those of the first meta batch."""
+    record = json.loads((artifacts["vsbench"] / "meta" / "meta.json").read_text())
+    norms = record["initial_gradient_norms"]
+    assert set(norms) == {"lsd", "ssd", "mode"}
+    assert all(value > 0 for value in norms.values())
+    for task, value in norms.items():
+        assert record["initial_s"][task] == pytest.approx(math.log(value))
+    assert len({round(v, 6) for v in norms.values()}) == 3  # measured per task, not one value
+
+
+def test_measuring_gradient_norms_leaves_no_trace(data: dict[str, Path]) -> None:
+    """Same norms twice in a row (the BatchNorm statistics were put back), and the same
+    running statistics as before the measurement."""
+    import torch
+    from vsbench_maml import training
+
+    from vsbench.api import collate_pairs, create_model, load_dataset
+
+    torch.manual_seed(0)
+    model = create_model(ENCODER, training.HEADS, pretrained=False)
+    lsd, ssd = load_dataset(data["lsd"]), load_dataset(data["ssd"])
+    support = {
+        "lsd": collate_pairs([lsd[i] for i in range(4)]),
+        "ssd": collate_pairs([ssd[i] for i in range(4)]),
+        "mode": collate_pairs([lsd[i] for i in range(2)] + [ssd[i] for i in range(2)]),
+    }
+    batches = {task: (batch, batch) for task, batch in support.items()}
+    losses = {task: training.PoseLoss("mse") for task in training.POSE_TASKS}
+    losses["mode"] = training.domain_loss
+    splits = {task: training._pose_split for task in training.POSE_TASKS}
+    splits["mode"] = training._domain_split
+    before = {name: b.clone() for name, b in model.named_buffers()}
+    first = training.encoder_gradient_norms(model, losses, splits, batches)
+    second = training.encoder_gradient_norms(model, losses, splits, batches)
+    assert first == second
+    for name, buffer in model.named_buffers():
+        assert buffer.equal(before[name]), name

@@ -324,53 +324,6 @@ def test_switches_share_the_regressors_and_fine_tune_ssd_from_lsd(
     assert len([p for p in (home / "networks").iterdir() if (p / "run").is_dir()]) >= 3
 
 
-def test_a_shared_training_runs_once(tmp_path: Path, home: Path) -> None:
-    from vsbench_methods.training_cache import shared_training
-
-    calls = []
-
-    def train(folder: Path) -> None:
-        calls.append(folder)
-        folder.mkdir(parents=True)
-        (folder / "best.json").write_text("{}")
-
-    identity = {"kind": "test", "n": len(list(tmp_path.iterdir()))}
-    assert shared_training(identity, tmp_path / "a", train) is True
-    assert shared_training(identity, tmp_path / "b", train) is False
-    assert len(calls) == 1 and (tmp_path / "b" / "best.json").is_file()
-
-
-def test_a_shared_training_replaces_a_previous_copy(tmp_path: Path, home: Path) -> None:
-    from vsbench_methods.training_cache import shared_training
-
-    def train(folder: Path) -> None:
-        folder.mkdir(parents=True)
-        (folder / "best.json").write_text("{}")
-
-    stale = tmp_path / "a"
-    stale.mkdir()
-    (stale / "stale.txt").write_text("from an earlier fit")
-    shared_training({"kind": "test-refit"}, stale, train)
-    assert sorted(p.name for p in stale.iterdir()) == ["best.json"]
-    assert not (tmp_path / "a.partial").exists()
-
-
-def test_a_killed_shared_training_is_redone(tmp_path: Path, home: Path) -> None:
-    from vsbench_methods.training_cache import shared_training
-
-    def killed(folder: Path) -> None:
-        folder.mkdir(parents=True)
-        raise KeyboardInterrupt
-
-    identity = {"kind": "test-killed"}
-    with pytest.raises(KeyboardInterrupt):
-        shared_training(identity, tmp_path / "a", killed)
-    trained = shared_training(
-        identity, tmp_path / "b", lambda folder: (folder.mkdir(), (folder / "best.json").touch())
-    )
-    assert trained and (tmp_path / "b" / "best.json").is_file()
-
-
 def test_cnn_switch_trims_its_classifier_and_ssd_regressor(
     tmp_path: Path, data: dict[str, Path]
 ) -> None:
