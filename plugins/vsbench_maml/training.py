@@ -379,18 +379,19 @@ def meta_train(
             )
             for k, (name, pairs) in enumerate(raw.items())
         }
-    mean, std = channel_stats(raw["mode"], schedule.norm_samples, seed)
     image_size = int(np.asarray(lsd[0][0]).shape[0])
 
-    # A warm start replaces the encoder's weights: no backbone weights to look for.
+    # A warm start replaces the encoder's weights and its input normalization: no backbone
+    # weights to look for and no channel statistics to measure.
     model = create_model(
         encoder,
         HEADS,
         pretrained=schedule.pretrained and init_from is None,
         allow_random_init=schedule.allow_random_init,
     )
-    model.set_normalization(mean, std)
-    if init_from is not None:
+    if init_from is None:
+        model.set_normalization(*channel_stats(raw["mode"], schedule.norm_samples, seed))
+    else:
         warm_start(model, encoder, init_from[0])
     model = model.to(memory_format=torch.channels_last)
 
