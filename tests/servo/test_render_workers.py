@@ -1,4 +1,5 @@
-"""Render workers: the same run for any worker count, a dead worker is a one-line error."""
+"""Render workers: the same run for any worker count; a worker that dies once is replaced, one
+that dies again is a one-line error."""
 
 from __future__ import annotations
 
@@ -90,7 +91,29 @@ def crashing_scene(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, name: str, c
 
 
 @pytest.mark.timeout(60)
-def test_a_worker_that_dies_stops_the_run_with_one_line(
+def test_a_worker_that_dies_once_is_replaced_and_the_run_is_unchanged(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from vsbench import notices
+
+    marker = tmp_path / "died"
+    # The first worker to render dies (both may, racing); the workers that replace them do not.
+    path = str(marker)
+    crash = f"if not os.path.exists({path!r}): open({path!r}, 'w').close(); os._exit(3)"
+    scene = crashing_scene(tmp_path, monkeypatch, "once_dying_scene", crash)
+    notices.forget()
+    settings = ServoSettings(steps=3)
+    pooled = run_episodes(scene, Truth(), "proximal", 4, settings, seed=2, workers=2)
+    assert marker.exists()  # a worker did die
+    assert "vsbench: a render worker died; new workers render the step again" in (
+        capsys.readouterr().err
+    )
+    local = run_episodes(scene, Truth(), "proximal", 4, settings, seed=2, workers=1)
+    assert pooled.to_dict(traces=True)["episodes"] == local.to_dict(traces=True)["episodes"]
+
+
+@pytest.mark.timeout(60)
+def test_a_worker_that_dies_again_stops_the_run_with_one_line(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     scene = crashing_scene(tmp_path, monkeypatch, "dying_scene", "os._exit(3)")
@@ -98,8 +121,8 @@ def test_a_worker_that_dies_stops_the_run_with_one_line(
     with pytest.raises(VsbenchError) as caught:
         run_episodes(scene, Truth(), "proximal", 4, ServoSettings(steps=2), workers=2)
     message = str(caught.value)
-    assert message.startswith("a render worker died (killed") and "__main__" in message
-    assert "\n" not in message
+    assert message.startswith("a render worker died twice in one step (killed")
+    assert "__main__" in message and "\n" not in message
 
 
 @pytest.mark.timeout(60)

@@ -4,6 +4,11 @@ A servo step renders one image per active episode, each after ``scene.randomize(
 images depend on (seed, pose) alone, so any process with its own copy of the scene renders the
 same bytes. ``RenderPool`` splits a step's episodes into contiguous slices, one per worker,
 and gathers the images in episode order; the policy runs in the parent.
+
+A worker that dies (a native crash in the GL stack, the kernel's OOM killer) takes the pool
+with it. The pool then starts new workers and renders the step again, once: the images are
+the same bytes whichever process renders them, so the run is unchanged. A second death in the
+same step ends the run with a one-line error.
 """
 
 from __future__ import annotations
@@ -87,17 +92,42 @@ class RenderPool:
             ) from error
         self.workers = workers
         self.size = scene.size
+        self._initargs = (type(scene), scene.seed, scene.randomization, scene.size)
+        self._executor = self._start()
+
+    def _start(self) -> ProcessPoolExecutor:
         # spawn, not fork: a forked child would inherit the parent's GL and thread state.
         # An executor, not multiprocessing.Pool: the executor reports a worker that dies.
-        self._executor = ProcessPoolExecutor(
-            workers,
+        return ProcessPoolExecutor(
+            self.workers,
             mp_context=multiprocessing.get_context("spawn"),
             initializer=_init_render_worker,
-            initargs=(type(scene), scene.seed, scene.randomization, scene.size),
+            initargs=self._initargs,
         )
 
     def render(self, seeds: list[int], poses: np.ndarray) -> np.ndarray:
-        """Like ``render_each``, one contiguous slice of the episodes per worker."""
+        """Like ``render_each``, one contiguous slice of the episodes per worker; a step whose
+        worker died is rendered again, once, by new workers."""
+        try:
+            return self._render_once(seeds, poses)
+        except BrokenProcessPool:
+            pass
+        from vsbench.notices import notice
+
+        notice("a render worker died; new workers render the step again")
+        self._executor.shutdown(wait=False, cancel_futures=True)
+        self._executor = self._start()
+        try:
+            return self._render_once(seeds, poses)
+        except BrokenProcessPool as error:
+            from vsbench.data.generate import MAIN_GUARD
+
+            raise VsbenchError(
+                "a render worker died twice in one step (killed, out of memory, crashed "
+                f"building its scene or rendering, or started by a script without {MAIN_GUARD})"
+            ) from error
+
+    def _render_once(self, seeds: list[int], poses: np.ndarray) -> np.ndarray:
         images = np.empty((len(poses), self.size, self.size, 3), dtype=np.uint8)
         bounds = np.linspace(0, len(poses), min(self.workers, len(poses)) + 1).astype(int)
         jobs: list[tuple[int, int, Future[np.ndarray]]] = []
@@ -109,14 +139,7 @@ class RenderPool:
                 jobs.append((start, stop, future))
             for start, stop, future in jobs:
                 images[start:stop] = future.result()
-        except BrokenProcessPool as error:
-            from vsbench.data.generate import MAIN_GUARD
-
-            raise VsbenchError(
-                "a render worker died (killed, out of memory, crashed building its scene or "
-                f"rendering, or started by a script without {MAIN_GUARD})"
-            ) from error
-        except VsbenchError:
+        except (BrokenProcessPool, VsbenchError):
             raise
         except Exception as error:
             message = " ".join(str(error).split())
