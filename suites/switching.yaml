@@ -6,8 +6,9 @@ name: switching
 description: >-
   Switching strategies for pose-based visual servoing: one CNN on LSD, one on LSD+SSD, an
   LSD→SSD switch on the photometric error, a CNN classifier that picks the regressor, one
-  CNN with an auxiliary domain head, and one CNN with three heads trained with MAML; final position and rotation errors after servoing from
-  proximal and distal start offsets, beside the oracle (the true pose) as the baseline.
+  CNN with an auxiliary domain head, and one CNN with three heads trained with MAML; final
+  position and rotation errors after servoing from proximal and distal start offsets, beside
+  the oracle (the true pose) as the baseline.
 # 2: meta_switch; 100 quick episodes; uniform starts, each scenario its own episodes.
 version: 2
 primary_metric: proximal_pe
@@ -106,6 +107,8 @@ metrics:
   distal_pe: {label: distal PE, direction: down, format: .3f, unit: m, group: distal, short: PE}
   distal_re: {label: distal RE, direction: down, format: .3f, unit: rad, group: distal, short: RE}
   distal_converged: {label: distal converged, direction: up, format: .0f, scale: 100, unit: "%", group: distal, short: converged}
+  distal_pe_median: {label: distal median PE, direction: down, format: .3f, unit: m, group: distal, short: median PE}
+  distal_closer: {label: distal ended closer, direction: up, format: .0f, scale: 100, unit: "%", group: distal, short: ended closer}
 
 columns:
   - size_mb
@@ -117,6 +120,8 @@ columns:
   - distal_pe
   - distal_re
   - distal_converged
+  - distal_pe_median
+  - distal_closer
 # The LaTeX table a paper inputs, like the paper's own: PE and RE means under proximal and
 # distal, beside the model size. Four `mean ± std` columns do not fit one column of a
 # two-column page, so it shows means (the other formats keep the spreads); every column comes

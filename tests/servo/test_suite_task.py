@@ -44,7 +44,11 @@ def test_switching_spec_has_the_paper_rows_and_columns() -> None:
         "distal_pe": 0.031,
         "distal_re": 0.053,
     }
-    assert {"size_mb", "proximal_pe", "distal_re", "proximal_converged"} <= set(spec.columns)
+    # Both scenarios get the same columns: PE, RE, converged, median PE, ended closer.
+    for scenario in ("proximal", "distal"):
+        shown = [key.removeprefix(f"{scenario}_") for key in spec.columns if scenario in key]
+        assert shown == ["pe", "re", "converged", "pe_median", "closer"], scenario
+    assert spec.columns[0] == "size_mb"
     assert all(check_servo(cell) == [] for cell in spec.all_cells())
     comb = spec.all_cells()[2]
     assert comb.params["data"]["ssd"]["preset"] == "ssd" and comb.params["method"] == "comb"
