@@ -62,6 +62,28 @@ def test_nan_predictions_mark_the_episode_diverged_and_the_run_goes_on(scene: Sc
     assert run.summary()["divergence_rate"] == pytest.approx(1 / 3)
 
 
+def test_final_offsets_are_where_the_cameras_ended(scene: Scene) -> None:
+    """The final offset is the true pose against the goal at the end: its norms are the final
+    PE and RE, a camera that did not move ends at its start offset, and it is recorded."""
+
+    class Still(Policy):
+        def estimate(self, observation: Observation) -> Estimate:
+            return Estimate(
+                np.zeros_like(observation.truth), np.full(len(observation.truth), NO_MODE)
+            )
+
+    moved = run_episodes(scene, Recording(), "proximal", 3, ServoSettings(steps=5), seed=4)
+    still = run_episodes(scene, Still(), "proximal", 3, ServoSettings(steps=5), seed=4)
+    for episode in moved.episodes:
+        final = np.asarray(episode.final_offset)
+        assert np.linalg.norm(final[:3]) == pytest.approx(episode.final_pe, rel=1e-5)
+        assert np.linalg.norm(final[3:]) == pytest.approx(episode.final_re, rel=1e-5, abs=1e-7)
+        assert not np.allclose(final, episode.start_offset, atol=1e-3)
+        assert episode.to_dict(traces=False)["final_offset"] == episode.final_offset
+    for episode in still.episodes:
+        np.testing.assert_allclose(episode.final_offset, episode.start_offset, atol=1e-5)
+
+
 def test_converged_episodes_drop_out_when_asked(scene: Scene) -> None:
     settings = ServoSettings(gain=5.0, dt=0.1, steps=30, stop_at_convergence=True)
     policy = Recording()

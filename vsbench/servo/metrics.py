@@ -27,6 +27,9 @@ class Episode:
     limits) and ``mode`` hold one value per step run. ``steps_to_converge`` is the first step
     from which the episode stayed converged to the end (``None`` unless converged);
     ``switch_step`` the first step whose mode differs from the first step's (``None``: none).
+    ``start_offset`` and ``final_offset`` are the true pose of the camera in the goal camera's
+    frame, ``[c*t_c, θu]`` (m, rad), at the start and at the end: the direction an episode's
+    final error lies in, which PE and RE alone do not say.
     """
 
     index: int
@@ -37,6 +40,7 @@ class Episode:
     photometric: list[float] = field(default_factory=list)
     velocity: list[float] = field(default_factory=list)
     mode: list[int] = field(default_factory=list)
+    final_offset: list[float] = field(default_factory=list)
     diverged: bool = False
     diverged_reason: str = ""
     blocked_reason: str = ""
@@ -91,6 +95,7 @@ class Episode:
             "start_offset": self.start_offset,
             "start_pe": self.start_pe,
             "start_re": self.start_re,
+            "final_offset": self.final_offset,
             "final_pe": self.final_pe,
             "final_re": self.final_re,
             "converged": self.converged,

@@ -264,7 +264,9 @@ def _run(
             progress(step + 1, len(active))
 
     finals = renderer.render(seeds, poses)
+    final_offsets, _, _ = _errors(reference_poses, poses)
     for e, run in enumerate(runs):
+        run.final_offset = final_offsets[e].tolist()
         run.images["reference"] = references[e]
         run.images["final"] = finals[e]
         run.images.setdefault("start", finals[e])
