@@ -60,8 +60,11 @@ class Profile:
     steps: int = 200
 
     def identity(self) -> dict[str, Any]:
-        """Everything a result depends on, the training schedule included."""
-        return asdict(self)
+        """Everything a result depends on, the training schedule included: every field but
+        the presentation ones (``vsbench.suites.keys.PRESENTATION``)."""
+        from vsbench.suites.keys import profile_identity
+
+        return profile_identity(self)
 
     def summary(self) -> str:
         """One line for help texts and ``suite show``."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import signal
+from collections import Counter
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
@@ -88,8 +89,44 @@ class LocalExecutor(Executor):
                 raise
 
 
+def _run_reserved(run_cell: CellFunction, cell: Any, cpus: int, gpus: float) -> Any:
+    """Run one cell in a Ray task with what the task reserved: ``cpus`` torch threads, and no
+    GPU where it reserved none."""
+    import os
+
+    if gpus == 0:
+        # Ray leaves the GPUs of a task that reserved none visible, and Lightning would train
+        # on them; this must come before torch first touches CUDA.
+        os.environ["CUDA_VISIBLE_DEVICES"] = ""
+    # Ray sets OMP_NUM_THREADS to the task's CPUs only where the node's environment leaves it
+    # unset; the variable is for the processes a cell starts (render and loader workers).
+    os.environ["OMP_NUM_THREADS"] = str(cpus)
+    import torch
+
+    torch.set_num_threads(cpus)
+    return run_cell(cell, lambda *_: None)
+
+
+def _check_feasible(nodes: list[dict[str, Any]], cpus: int, gpus: float) -> None:
+    """Raise a one-line UsageError where no node of the cluster could run a cell: Ray would
+    keep such tasks pending for ever."""
+    alive = [node["Resources"] for node in nodes if node["Alive"]]
+    if any(r.get("CPU", 0) >= cpus and r.get("GPU", 0) >= gpus for r in alive):
+        return
+    shapes = Counter(f"{r.get('CPU', 0):g} CPU + {r.get('GPU', 0):g} GPU" for r in alive)
+    described = ", ".join(f"{n} × ({shape})" for shape, n in sorted(shapes.items()))
+    raise UsageError(
+        f"no node of the Ray cluster has the {cpus} CPU + {gpus:g} GPU that a cell reserves "
+        f"(--cpus-per-cell {cpus}, --gpus-per-cell {gpus:g}); its nodes: {described or 'none'}"
+    )
+
+
 class RayExecutor(Executor):
-    """Runs cells as Ray tasks on an existing cluster (``--address``) or a local one."""
+    """Runs cells as Ray tasks on an existing cluster (``--address``) or a local one.
+
+    Each cell reserves ``cpus_per_cell`` CPUs (default 1) and trains with as many torch
+    threads, and ``gpus_per_cell`` GPUs (default 1 where the cluster has GPUs, else 0).
+    """
 
     def run(
         self,
@@ -111,10 +148,15 @@ class RayExecutor(Executor):
                 signal.signal(signal.SIGTERM, on_sigterm)
         pending: list[Any] = []
         try:
-            remote = ray.remote(num_cpus=1)(lambda cell: run_cell(cell, lambda *_: None))
-            refs = {remote.remote(cell): cell for cell in cells}
+            cpus = 1 if self.cpus_per_cell is None else self.cpus_per_cell
+            gpus = self.gpus_per_cell
+            if gpus is None:
+                gpus = 1 if ray.cluster_resources().get("GPU", 0) > 0 else 0
+            _check_feasible(ray.nodes(), cpus, gpus)
+            remote = ray.remote(num_cpus=cpus, num_gpus=gpus)(_run_reserved)
+            refs = {remote.remote(run_cell, cell, cpus, gpus): cell for cell in cells}
             for cell in refs.values():
-                report(cell.cell.id, "queued on ray")
+                report(cell.cell.id, f"queued on ray ({cpus} CPU + {gpus:g} GPU)")
             pending = list(refs)
             while pending:
                 done, pending = ray.wait(pending, num_returns=1)

@@ -19,7 +19,8 @@ def prepare_servo_cell(
     set generated, its folder ``tmp_path``, with a private VSBENCH_HOME."""
     from vsbench.profiles import get_profile
     from vsbench.suites import datasets
-    from vsbench.suites.runner import PreparedCell, cell_config
+    from vsbench.suites.keys import cell_config
+    from vsbench.suites.runner import PreparedCell
     from vsbench.suites.spec import load_spec
 
     monkeypatch.setenv("VSBENCH_HOME", str(tmp_path / "home"))

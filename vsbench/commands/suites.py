@@ -10,16 +10,28 @@ from pathlib import Path
 def cmd_run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
+    from vsbench.errors import UsageError
     from vsbench.leaderboard import table
     from vsbench.leaderboard.publish import terminal_table
+    from vsbench.suites.executors import check_cell_resources
     from vsbench.suites.runner import run_suite
 
+    # Here, not only where the executor is made: that is after the data is rendered.
+    check_cell_resources(args.cpus_per_cell, args.gpus_per_cell)
+    reserving = args.cpus_per_cell is not None or args.gpus_per_cell is not None
+    if args.executor == "local" and reserving:
+        raise UsageError(
+            "--cpus-per-cell and --gpus-per-cell are for --executor ray (the local executor "
+            "runs cells on this machine as they are)"
+        )
     outcome = run_suite(
         args.suite,
         profile_name=args.profile,
         executor_name=args.executor,
         jobs=args.jobs,
         address=args.address,
+        cpus_per_cell=args.cpus_per_cell,
+        gpus_per_cell=args.gpus_per_cell,
         results_root=args.results,
         estimate=args.estimate,
     )
@@ -85,6 +97,17 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
     run.add_argument("--executor", default="local", help="local (default) or ray")
     run.add_argument("--jobs", type=int, default=1, help="cells run at once by the executor")
     run.add_argument("--address", help="Ray cluster address for --executor ray")
+    run.add_argument(
+        "--cpus-per-cell",
+        type=int,
+        help="CPUs each cell reserves on Ray, and its training's torch threads (default 1)",
+    )
+    run.add_argument(
+        "--gpus-per-cell",
+        type=float,
+        help="GPUs each cell reserves on Ray: 0, 1 or a fraction (0.5: two cells share a GPU); "
+        "default 1 on a cluster with GPUs, else 0",
+    )
     run.add_argument(
         "--results",
         type=Path,

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from vsbench.code_identity import code_identity, module_of
 from vsbench.data import format as fmt
 from vsbench.data.cache import content_key, datasets_dir, locked
 from vsbench.errors import UsageError, VsbenchError
@@ -59,6 +60,8 @@ class DatasetSpec:
     seed: int
     randomization: Randomization
     shard_size: int
+    # The code identity of what renders the pairs (module -> hash, vsbench.code_identity).
+    code: tuple[tuple[str, str], ...] = ()
 
     @property
     def key(self) -> str:
@@ -76,6 +79,7 @@ class DatasetSpec:
             "seed": self.seed,
             "randomization": self.randomization.to_dict(),
             "shard_size": self.shard_size,
+            "code": dict(self.code),
         }
 
     @property
@@ -139,6 +143,7 @@ def make_spec(
     cls = scene_class(scene)
     parsed = Randomization.parse(randomization)
     cls.check_randomization(parsed)  # before anything renders
+    code = code_identity([__name__, module_of(cls)])
     return DatasetSpec(
         scene=scene,
         scene_version=str(getattr(cls, "version", "1")),
@@ -150,6 +155,7 @@ def make_spec(
         seed=int(seed),
         randomization=parsed,
         shard_size=shard_size,
+        code=tuple(code.items()),
     )
 
 
@@ -279,6 +285,7 @@ def build_manifest(
         "format": fmt.FORMAT,
         "format_version": fmt.FORMAT_VERSION,
         "key": spec.key,
+        "code": dict(spec.code),
         "complete": complete,
         "scene": {"name": spec.scene, **scene_info},
         "randomization": spec.randomization.to_dict(),

@@ -343,17 +343,19 @@ def cached_cells(spec: SuiteSpec, profile: Profile) -> set[str]:
     """The cells whose result the run will reuse: their data is rendered and a result is
     stored under their key. (A cell whose data is not rendered yet counts as not cached: its
     key depends on the data's bytes.)"""
-    from vsbench.suites import cache
-    from vsbench.suites.runner import cell_key
+    from vsbench.suites import cache, keys
+    from vsbench.suites.runner import cell_identities
 
     hashes = {name: _existing_hash(d, profile) for name, d in spec.datasets.items()}
+    identities = cell_identities(spec, profile)
     found = set()
     for cell in spec.all_cells():
         roles = {r: getattr(cell, r) for r in ("train", "val", "test") if getattr(cell, r)}
         data = {role: hashes.get(name) for role, name in roles.items()}
         if any(h is None for h in data.values()):
             continue
-        if (cache.cells_dir() / cell_key(spec, profile, cell, data) / "result.json").exists():
+        key = keys.cell_key(identities[cell.id], data)
+        if (cache.cells_dir() / key / "result.json").exists():
             found.add(cell.id)
     return found
 

@@ -82,6 +82,10 @@ class CellResult(BaseModel):
     wall_time_s: float = 0.0
     provenance: dict[str, Any] = Field(default_factory=dict)
     cache_key: str = ""
+    # What the key holds but the data's bytes (vsbench.suites.keys), and the shared networks
+    # the cell used: ``vsbench cache`` tells from them whether the current code reaches it.
+    identity: dict[str, Any] = Field(default_factory=dict)
+    networks: list[str] = Field(default_factory=list)
     finished_at: str = ""
 
 

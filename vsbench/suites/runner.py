@@ -11,12 +11,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import vsbench
 from vsbench import interrupts, plugins, provenance
 from vsbench.atomic import write_json_atomic
 from vsbench.errors import UsageError
 from vsbench.profiles import Profile, get_profile
-from vsbench.suites import cache
+from vsbench.suites import cache, keys
 from vsbench.suites.results import CellResult, read_result, write_result
 from vsbench.suites.spec import CellSpec, SuiteSpec, load_spec
 
@@ -41,6 +40,7 @@ class PreparedCell:
     datasets: dict[str, Path]
     config: dict[str, Any]
     git_commit: str | None = None  # taken when the run started, before anything could change
+    identity: dict[str, Any] = field(default_factory=dict)  # vsbench.suites.keys.cell_identity
 
 
 @dataclass
@@ -96,55 +96,21 @@ def check(spec: SuiteSpec, profile: Profile) -> list[str]:
     return problems
 
 
-def cell_config(spec: SuiteSpec, profile: Profile, cell: CellSpec) -> dict[str, Any]:
-    """What a cell's result depends on, apart from the data bytes."""
-    roles = {role: getattr(cell, role) for role in ("train", "val", "test")}
-    return {
-        "suite": spec.name,
-        "suite_version": spec.version,
-        "cell": cell.model_dump(),
-        "profile": profile.identity(),
-        "datasets": {
-            role: spec.datasets[name].model_dump() for role, name in roles.items() if name
-        },
+def cell_identities(spec: SuiteSpec, profile: Profile) -> dict[str, dict[str, Any]]:
+    """Cell id -> identity (``vsbench.suites.keys``) of every cell; computed before anything
+    runs, so that a module whose code cannot be read stops the run at once, in one line."""
+    from vsbench.suites import datasets
+
+    dataset_keys = {
+        name: datasets.generation_spec(dataset, profile).key
+        for name, dataset in spec.datasets.items()
     }
-
-
-def cell_key(spec: SuiteSpec, profile: Profile, cell: CellSpec, data_hashes: dict[str, str]) -> str:
-    """The content key a cell's result is stored under: its config, its data's bytes (the
-    hash per role), the vsbench version and the code of the plugins it runs."""
-    code = {name: provenance.plugin_code(name) for name in plugins_used(spec, cell)}
-    return cache.content_key(
-        {
-            "config": cell_config(spec, profile, cell),
-            "data": data_hashes,
-            "vsbench": vsbench.__version__,
-            "plugins": code,
-        }
-    )
-
-
-def plugins_used(spec: SuiteSpec, cell: CellSpec) -> list[str]:
-    """The plugins whose code a cell runs: its encoder's fusion and backbone, its method, the
-    scenes of its data, and every head (trainings pick heads by name)."""
-    from vsbench.suites.servo_task import SERVO_SCENE
-
-    found = plugins.registries()
-    used = {entry.plugin for entry in found["head"]}
-    for role in ("train", "val", "test"):
-        name = getattr(cell, role)
-        if name:
-            used.add(found["scene"].get(spec.datasets[name].scene).plugin)
-    if cell.encoder:
-        encoder = found["encoder"].get(cell.encoder)
-        used |= {encoder.fusion.plugin, encoder.backbone.plugin}
-    params = cell.params
-    if "method" in params:
-        used.add(found["method"].get(params["method"]).plugin)
-        used.add(found["scene"].get(SERVO_SCENE).plugin)
-        for extra in [*params.get("data", {}).values(), params.get("transfer") or {}]:
-            used.add(found["scene"].get(extra.get("scene", "tabletop")).plugin)
-    return sorted(used)
+    identities = {}
+    for cell in spec.all_cells():
+        roles = {r: getattr(cell, r) for r in ("train", "val", "test") if getattr(cell, r)}
+        keys_by_role = {role: dataset_keys[name] for role, name in roles.items()}
+        identities[cell.id] = keys.cell_identity(spec, profile, cell, keys_by_role)
+    return identities
 
 
 def execute_cell(prepared: PreparedCell, report: Report) -> CellResult:
@@ -154,6 +120,7 @@ def execute_cell(prepared: PreparedCell, report: Report) -> CellResult:
     """
     from vsbench import hardware
     from vsbench.suites import tasks
+    from vsbench.training.shared import recording
 
     started = time.perf_counter()
     base = {
@@ -162,6 +129,7 @@ def execute_cell(prepared: PreparedCell, report: Report) -> CellResult:
         "cell": prepared.cell.id,
         "profile": prepared.profile.name,
         "config": prepared.config,
+        "identity": prepared.identity,
         "seed": prepared.cell.seed,
         "cache_key": prepared.key,
         "git_commit": prepared.git_commit,
@@ -170,11 +138,14 @@ def execute_cell(prepared: PreparedCell, report: Report) -> CellResult:
     with interrupts.raise_on_signals():
         try:
             prepared.folder.mkdir(parents=True, exist_ok=True)
-            metrics, weights = tasks.run(prepared, lambda stage: report(prepared.cell.id, stage))
+            with recording() as networks:
+                metrics, weights = tasks.run(
+                    prepared, lambda stage: report(prepared.cell.id, stage)
+                )
             status, error = "ok", None
         except Exception as exc:  # a failing cell must not stop the others
             interrupts.raise_if_received()  # what an interrupt broke did not fail
-            metrics, weights = {}, {}
+            metrics, weights, networks = {}, {}, []
             status, error = "failed", f"{type(exc).__name__}: {exc}"
             (prepared.folder / "error.txt").write_text(traceback.format_exc())
         finally:
@@ -191,6 +162,7 @@ def execute_cell(prepared: PreparedCell, report: Report) -> CellResult:
         hardware=hardware.summary(),
         wall_time_s=round(time.perf_counter() - started, 3),
         provenance=weights,
+        networks=list(dict.fromkeys(networks)),
         finished_at=provenance.now(),
     )
 
@@ -223,6 +195,8 @@ def run_suite(
     executor_name: str = "local",
     jobs: int = 1,
     address: str | None = None,
+    cpus_per_cell: int | None = None,
+    gpus_per_cell: float | None = None,
     results_root: Path | None = None,
     display: Any = None,
     estimate: bool = True,
@@ -248,6 +222,7 @@ def run_suite(
     problems = check(spec, profile)
     if problems:
         raise UsageError("; ".join(problems))
+    identities = cell_identities(spec, profile)
     home = cache.ensure_writable(cache.home(), "vsbench home")
     root = results_root if results_root is not None else home / "results"
     folder = cache.ensure_writable(results_folder(root, spec.name, profile.name), "results")
@@ -291,10 +266,11 @@ def run_suite(
         running.clear()
         pending = []
         for cell in spec.all_cells():
-            config = cell_config(spec, profile, cell)
+            identity = identities[cell.id]
+            config = identity["config"]
             roles = {r: getattr(cell, r) for r in ("train", "val", "test") if getattr(cell, r)}
             data_hashes = {role: ready[name].data_hash for role, name in roles.items()}
-            key = cell_key(spec, profile, cell, data_hashes)
+            key = keys.cell_key(identity, data_hashes)
             cell_folder = cache.cells_dir() / key
             finished = cell_folder / "result.json"
             if finished.exists():
@@ -316,9 +292,12 @@ def run_suite(
                     datasets_by_role,
                     config,
                     commit,
+                    identity,
                 )
             )
-        executor = executor_entry.obj(jobs=jobs, address=address)
+        executor = executor_entry.obj(
+            jobs=jobs, address=address, cpus_per_cell=cpus_per_cell, gpus_per_cell=gpus_per_cell
+        )
         for prepared, result in executor.run(pending, execute_cell, report):
             running.pop(prepared.cell.id, None)
             if result.status == "ok":

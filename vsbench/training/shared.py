@@ -9,16 +9,23 @@ its own files.
 
 from __future__ import annotations
 
+import contextlib
 import shutil
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
-from vsbench import __version__
+from vsbench.atomic import write_json_atomic
+from vsbench.code_identity import code_identity, module_of
 from vsbench.data.cache import content_key, locked
 from vsbench.data.cache import home as vsbench_home
 
 RUN = "run"
+IDENTITY_FILE = "identity.json"
+
+# The keys of the shared trainings used since ``recording()`` began, in order (a suite cell
+# records the networks it used, so that ``vsbench cache`` knows what reaches them).
+_used: list[str] | None = None
 
 
 def networks_dir() -> Path:
@@ -26,11 +33,60 @@ def networks_dir() -> Path:
     return vsbench_home() / "networks"
 
 
-def shared_training(identity: dict[str, Any], out: Path, train: Callable[[Path], Any]) -> bool:
+@contextlib.contextmanager
+def recording() -> Iterator[list[str]]:
+    """Collect the keys of the shared trainings used inside (reused or trained)."""
+    global _used
+    previous, _used = _used, []
+    try:
+        yield _used
+    finally:
+        _used = previous
+
+
+def _code_roots(value: Any) -> set[str]:
+    """The modules of the callables and classes inside ``value`` (settings, identities)."""
+    if isinstance(value, dict):
+        return set().union(*(_code_roots(v) for v in value.values()))
+    if isinstance(value, (list, tuple)):
+        return set().union(*(_code_roots(v) for v in value))
+    if callable(value):
+        return {module_of(value)}
+    return set()
+
+
+def _jsonable(value: Any) -> Any:
+    """``value`` with paths as text and callables by their qualified name."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, Path):
+        return str(value)
+    if callable(value):
+        target = getattr(value, "func", value)
+        return f"{module_of(value)}.{getattr(target, '__qualname__', type(target).__qualname__)}"
+    return value
+
+
+def shared_training(
+    identity: dict[str, Any],
+    out: Path,
+    train: Callable[[Path], Any],
+    code_modules: Iterable[str] = (),
+) -> bool:
     """Copy the run of ``identity`` into ``out``, calling ``train(folder)`` first if no run
     has it yet. Returns whether it trained. Concurrent callers wait for one another; a killed
-    training leaves nothing that counts as done."""
-    folder = networks_dir() / content_key({**identity, "vsbench": __version__})
+    training leaves nothing that counts as done.
+
+    The training is keyed by ``identity`` and the code identity of what it runs: the module
+    that defines ``train`` (the calling plugin's, for a function of its own), the modules of
+    any callable in ``identity``, and ``code_modules``, each with its import closure
+    (``vsbench.code_identity``). So an edit to what runs retrains; a comment does not."""
+    roots = {module_of(train), *_code_roots(identity), *code_modules}
+    full = {**_jsonable(identity), "code": code_identity(roots)}
+    key = content_key(full)
+    folder = networks_dir() / key
     folder.mkdir(parents=True, exist_ok=True)
     done = folder / RUN
     trained = False
@@ -40,10 +96,25 @@ def shared_training(identity: dict[str, Any], out: Path, train: Callable[[Path],
             shutil.rmtree(partial, ignore_errors=True)
             train(partial)
             shutil.rmtree(done, ignore_errors=True)
+            write_json_atomic(folder / IDENTITY_FILE, full)
             partial.rename(done)
             trained = True
+    if _used is not None:
+        _used.append(key)
     _replace_with_copy(done, out)
     return trained
+
+
+def encoder_modules(encoder: str, heads: Iterable[str] = ("pose",)) -> list[str]:
+    """The modules that build encoder ``encoder`` (its fusion design and backbone) and the
+    heads called ``heads``."""
+    from vsbench import plugins
+
+    found = plugins.registries()
+    entry = found["encoder"].get(encoder)
+    modules = {module_of(entry.fusion.obj), module_of(entry.backbone.obj)}
+    modules |= {module_of(found["head"].get(name).obj) for name in heads}
+    return sorted(modules)
 
 
 def shared_pose_training(
@@ -61,17 +132,23 @@ def shared_pose_training(
 
     ``init_from``: ``(run folder, its identity)`` of a regressor to start from. Returns the
     identity of this training, for a later one to start from it. Two calls with the same
-    encoder, data, profile schedule, seed, settings and start share one training."""
+    encoder, data, profile schedule, seed, settings, start and code share one training: the
+    trainer, the loss, the Lightning module and the encoder's parts are in its code identity,
+    and so is the module of a callable passed in ``settings`` (a ``make_module``, say)."""
     from vsbench.data.format import dataset_key
 
+    heads = settings.get("heads", ("pose",))
+    heads = [heads] if isinstance(heads, str) else list(heads)
+    parts = encoder_modules(encoder, [h for h in heads if isinstance(h, str)])
     identity = {
         "kind": "pose",
         "encoder": encoder,
         "data": dataset_key(data),
         "schedule": profile.training.to_dict(),
         "seed": seed,
-        "settings": {k: str(v) if isinstance(v, Path) else v for k, v in settings.items()},
+        "settings": _jsonable(settings),
         "init_from": None if init_from is None else init_from[1],
+        "parts": code_identity([*parts, *_code_roots(settings)]),
     }
     start = None if init_from is None else init_from[0]
 
