@@ -24,6 +24,7 @@ COMMAND_GROUPS = (
     "transfer",
     "servo",
     "suites",
+    "cache",
     "leaderboard",
 )
 

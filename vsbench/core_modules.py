@@ -40,6 +40,7 @@ COMPUTING: frozenset[str] = frozenset(
         "vsbench.servo.metrics",
         "vsbench.servo.render_pool",
         "vsbench.servo.runner",
+        "vsbench.suites.constant_task",
         "vsbench.suites.datasets",
         "vsbench.suites.regression_task",
         "vsbench.suites.servo_task",
@@ -117,6 +118,6 @@ ORCHESTRATING: frozenset[str] = frozenset(
 # Where a task's code starts: the root of a cell's core identity, by task.
 TASK_MODULES: dict[str, str] = {
     "regression": "vsbench.suites.regression_task",
-    "constant": "vsbench.suites.regression_task",
+    "constant": "vsbench.suites.constant_task",
     "servo": "vsbench.suites.servo_task",
 }

@@ -43,3 +43,38 @@ def locked(folder: Path) -> Iterator[None]:
             yield
         finally:
             fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+# Held shared by every run that reads or writes the cache, exclusively by ``vsbench cache gc``.
+IN_USE = ".in-use.lock"
+
+
+@contextlib.contextmanager
+def in_use() -> Iterator[None]:
+    """Hold a shared lock on ``VSBENCH_HOME`` while a run uses it: ``vsbench cache gc`` never
+    deletes while one is held (runs hold it together; it waits for a gc in progress)."""
+    root = home()
+    root.mkdir(parents=True, exist_ok=True)
+    with open(root / IN_USE, "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_SH)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+@contextlib.contextmanager
+def exclusive() -> Iterator[bool]:
+    """Try to hold ``VSBENCH_HOME`` alone, without waiting: yields False where a run holds it."""
+    root = home()
+    root.mkdir(parents=True, exist_ok=True)
+    with open(root / IN_USE, "a") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            yield False
+            return
+        try:
+            yield True
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)

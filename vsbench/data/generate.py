@@ -29,7 +29,7 @@ import numpy as np
 
 from vsbench.code_identity import code_identity, module_of
 from vsbench.data import format as fmt
-from vsbench.data.cache import content_key, datasets_dir, locked
+from vsbench.data.cache import content_key, datasets_dir, in_use, locked
 from vsbench.errors import UsageError, VsbenchError
 from vsbench.geometry import relative_pose_label
 from vsbench.offsets import (
@@ -377,7 +377,7 @@ def generate_dataset(
     if manifest is not None and manifest.get("complete"):
         return folder
     folder.mkdir(parents=True, exist_ok=True)
-    with locked(folder):
+    with in_use(), locked(folder):
         manifest = _prepare(folder, spec)  # another run may have finished it meanwhile
         if manifest is not None and manifest.get("complete"):
             return folder

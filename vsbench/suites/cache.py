@@ -5,10 +5,10 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from vsbench.data.cache import content_key, home
+from vsbench.data.cache import content_key, exclusive, home, in_use
 from vsbench.errors import UsageError
 
-__all__ = ["cells_dir", "content_key", "ensure_writable", "home"]
+__all__ = ["cells_dir", "content_key", "ensure_writable", "exclusive", "home", "in_use"]
 
 
 def cells_dir() -> Path:

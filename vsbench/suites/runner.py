@@ -241,7 +241,7 @@ def run_suite(
         else:
             display.progress(cell_id, stage)
 
-    with display, _naming_interrupts(running):
+    with cache.in_use(), display, _naming_interrupts(running):
         if estimate:
             from vsbench.suites.estimate import estimate_run
 
@@ -295,9 +295,10 @@ def run_suite(
                     identity,
                 )
             )
-        executor = executor_entry.obj(
-            jobs=jobs, address=address, cpus_per_cell=cpus_per_cell, gpus_per_cell=gpus_per_cell
-        )
+        # Only what was asked for: an executor written for ``cls(jobs, address)`` still works.
+        resources = {"cpus_per_cell": cpus_per_cell, "gpus_per_cell": gpus_per_cell}
+        asked = {name: value for name, value in resources.items() if value is not None}
+        executor = executor_entry.obj(jobs=jobs, address=address, **asked)
         for prepared, result in executor.run(pending, execute_cell, report):
             running.pop(prepared.cell.id, None)
             if result.status == "ok":

@@ -1,6 +1,6 @@
 """What a suite cell does, by task: the table of tasks and the checks of a cell's names.
 
-Each task lives in a module of its own (``regression_task``, ``servo_task``), which is where a
+Each task lives in a module of its own (``regression_task``, ``constant_task``, ``servo_task``), which is where a
 cell's core code identity starts (``vsbench.core_modules.TASK_MODULES``). A task returns the
 cell's metrics (keys named in the suite's ``metrics:``) and the provenance of its weights.
 """
@@ -30,7 +30,7 @@ def run_regression(prepared: PreparedCell, stage: Stage) -> Outcome:
 
 def run_constant(prepared: PreparedCell, stage: Stage) -> Outcome:
     """Score the constant predictor: the training set's mean label."""
-    from vsbench.suites.regression_task import run_constant as run
+    from vsbench.suites.constant_task import run_constant as run
 
     return run(prepared, stage)
 

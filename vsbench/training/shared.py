@@ -17,7 +17,7 @@ from typing import Any
 
 from vsbench.atomic import write_json_atomic
 from vsbench.code_identity import code_identity, module_of
-from vsbench.data.cache import content_key, locked
+from vsbench.data.cache import content_key, in_use, locked
 from vsbench.data.cache import home as vsbench_home
 
 RUN = "run"
@@ -69,6 +69,15 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
+def training_key(
+    identity: dict[str, Any], train: Callable[[Path], Any], code_modules: Iterable[str] = ()
+) -> tuple[str, dict[str, Any]]:
+    """The content key of a shared training and what it hashes (see ``shared_training``)."""
+    roots = {module_of(train), *_code_roots(identity), *code_modules}
+    full = {**_jsonable(identity), "code": code_identity(roots)}
+    return content_key(full), full
+
+
 def shared_training(
     identity: dict[str, Any],
     out: Path,
@@ -83,25 +92,24 @@ def shared_training(
     that defines ``train`` (the calling plugin's, for a function of its own), the modules of
     any callable in ``identity``, and ``code_modules``, each with its import closure
     (``vsbench.code_identity``). So an edit to what runs retrains; a comment does not."""
-    roots = {module_of(train), *_code_roots(identity), *code_modules}
-    full = {**_jsonable(identity), "code": code_identity(roots)}
-    key = content_key(full)
+    key, full = training_key(identity, train, code_modules)
     folder = networks_dir() / key
-    folder.mkdir(parents=True, exist_ok=True)
-    done = folder / RUN
     trained = False
-    with locked(folder):
-        if not (done / "best.json").is_file():
-            partial = folder / "partial"
-            shutil.rmtree(partial, ignore_errors=True)
-            train(partial)
-            shutil.rmtree(done, ignore_errors=True)
-            write_json_atomic(folder / IDENTITY_FILE, full)
-            partial.rename(done)
-            trained = True
+    with in_use():
+        folder.mkdir(parents=True, exist_ok=True)
+        done = folder / RUN
+        with locked(folder):
+            if not (done / "best.json").is_file():
+                partial = folder / "partial"
+                shutil.rmtree(partial, ignore_errors=True)
+                train(partial)
+                shutil.rmtree(done, ignore_errors=True)
+                write_json_atomic(folder / IDENTITY_FILE, full)
+                partial.rename(done)
+                trained = True
+        _replace_with_copy(done, out)
     if _used is not None:
         _used.append(key)
-    _replace_with_copy(done, out)
     return trained
 
 
@@ -115,6 +123,34 @@ def encoder_modules(encoder: str, heads: Iterable[str] = ("pose",)) -> list[str]
     modules = {module_of(entry.fusion.obj), module_of(entry.backbone.obj)}
     modules |= {module_of(found["head"].get(name).obj) for name in heads}
     return sorted(modules)
+
+
+def pose_training_identity(
+    encoder: str,
+    data: Path,
+    profile: Any,
+    seed: int,
+    init_from: tuple[Path, dict[str, Any]] | None,
+    settings: dict[str, Any],
+) -> dict[str, Any]:
+    """What ``shared_pose_training`` keys its training by, the trainer's code aside (that is
+    added by ``shared_training``): the encoder's parts and any callable in ``settings`` are
+    here, with their code identity."""
+    from vsbench.data.format import dataset_key
+
+    heads = settings.get("heads", ("pose",))
+    heads = [heads] if isinstance(heads, str) else list(heads)
+    parts = encoder_modules(encoder, [h for h in heads if isinstance(h, str)])
+    return {
+        "kind": "pose",
+        "encoder": encoder,
+        "data": dataset_key(data),
+        "schedule": profile.training.to_dict(),
+        "seed": seed,
+        "settings": _jsonable(settings),
+        "init_from": None if init_from is None else init_from[1],
+        "parts": code_identity([*parts, *_code_roots(settings)]),
+    }
 
 
 def shared_pose_training(
@@ -135,21 +171,7 @@ def shared_pose_training(
     encoder, data, profile schedule, seed, settings, start and code share one training: the
     trainer, the loss, the Lightning module and the encoder's parts are in its code identity,
     and so is the module of a callable passed in ``settings`` (a ``make_module``, say)."""
-    from vsbench.data.format import dataset_key
-
-    heads = settings.get("heads", ("pose",))
-    heads = [heads] if isinstance(heads, str) else list(heads)
-    parts = encoder_modules(encoder, [h for h in heads if isinstance(h, str)])
-    identity = {
-        "kind": "pose",
-        "encoder": encoder,
-        "data": dataset_key(data),
-        "schedule": profile.training.to_dict(),
-        "seed": seed,
-        "settings": _jsonable(settings),
-        "init_from": None if init_from is None else init_from[1],
-        "parts": code_identity([*parts, *_code_roots(settings)]),
-    }
+    identity = pose_training_identity(encoder, data, profile, seed, init_from, settings)
     start = None if init_from is None else init_from[0]
 
     def run(folder: Path) -> None:
@@ -179,3 +201,16 @@ def _replace_with_copy(source: Path, out: Path) -> None:
     shutil.copytree(source, staged)
     shutil.rmtree(out, ignore_errors=True)
     staged.rename(out)
+
+
+def pose_training_key(
+    encoder: str,
+    data: Path,
+    profile: Any,
+    seed: int,
+    init_from: tuple[Path, dict[str, Any]] | None = None,
+    **settings: Any,
+) -> str:
+    """The key ``shared_pose_training`` would store this training under, without training."""
+    identity = pose_training_identity(encoder, data, profile, seed, init_from, settings)
+    return training_key(identity, shared_pose_training)[0]
