@@ -4,10 +4,11 @@ On a trained artifact, the same proximal episodes (same scene seeds and start of
 with a method's plain policy (``fast=False``, fp32, full forwards). Then:
 
 1. **Per step (open loop).** Every observation the plain policy saw is replayed, in order,
-   to the optimized policy in fp32 and, where the CPU has a bf16 fast path, in bf16. The
-   difference of each pose estimate from the plain one, relative to the largest plain
-   estimate of the run, is checked against a tolerance (fp32 ``1e-5``, bf16 ``5e-2``; or
-   ``1e-7`` absolute, for an untrained network's tiny estimates).
+   to the optimized policy in fp32 and, where the CPU has a bf16 fast path, in bf16: once as
+   configured (its estimates) and once without bias calibration or the symmetric average
+   (the networks' own answers on (I, I*), of which an estimate is a difference). The largest
+   difference of each from the plain path's, relative to the largest of the plain networks'
+   answers, is checked against a tolerance (fp32 ``1e-5``, bf16 ``5e-2``).
 2. **Per episode (closed loop).** The optimized policy servos the same episodes itself, and so
    does the plain policy with every estimate scaled by ``1 + 1e-6`` (a rounding's worth). A
    closed loop amplifies any difference (a render is not a smooth function of the pose: a
@@ -34,18 +35,23 @@ import os
 import sys
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-# Relative to the largest plain estimate of the run: fp32 paths differ only in the order of
-# floating-point sums; bf16 weights round each weight to 8 bits of mantissa.
+# Relative to the largest answer of the plain path's networks on the run's pairs, before the
+# policy subtracts the bias (their answer on (I*, I*)) and averages both orders. That is the
+# scale bf16 works at: the fast path's networks compute and return their answers in bf16, so
+# each answer carries a rounding of up to 2^-9 of its size from its last op alone, and more
+# accumulated through the layers (2^-8 spacing each op). An estimate is a difference of such
+# answers; it can be far smaller than they are (an untrained network answers about the same on
+# every pair: estimates ~2 % of its answers), so its error is bounded by the answers' scale,
+# not its own. fp32 paths differ only in the order of floating-point sums. The answers are
+# checked on that scale too, so a wrong network forward shows even where the estimates are
+# tiny.
 STEP_TOLERANCE = {"fp32": 1e-5, "bf16": 5e-2}
-# m and rad: what counts as equal where the estimates themselves are tiny (an untrained
-# network), as in the unit test of the fast path.
-ABSOLUTE_TOLERANCE = 1e-7
 PERTURBATION = 1e-6
 
 
@@ -112,17 +118,53 @@ def servo(policy: Any, episodes: int, steps: int, scene: str) -> Any:
         return run_episodes(world, policy, "proximal", episodes, ServoSettings(steps=steps))
 
 
-def replay(recording: Recording, policy: Any) -> tuple[float, float]:
-    """The largest difference of ``policy``'s estimates from the recorded ones over the
-    recorded observations: absolute, and relative to the largest recorded estimate."""
+def replay(recording: Recording, policy: Any) -> list[np.ndarray]:
+    """``policy``'s pose estimates on the recorded observations, in order, started with the
+    recorded references."""
     for references in recording.references:
         policy.start(references)
-    worst = 0.0
-    scale = max(float(np.abs(pose).max()) for _, pose in recording.calls)
-    for observation, pose in recording.calls:
-        answer = np.asarray(policy.estimate(observation).pose, dtype=np.float64)
-        worst = max(worst, float(np.abs(answer - pose).max()))
-    return worst, worst / scale
+    return [
+        np.asarray(policy.estimate(observation).pose, dtype=np.float64)
+        for observation, _ in recording.calls
+    ]
+
+
+def largest_difference(poses: list[np.ndarray], others: list[np.ndarray]) -> float:
+    return max(float(np.abs(a - b).max()) for a, b in zip(poses, others, strict=True))
+
+
+def largest_value(poses: list[np.ndarray]) -> float:
+    return max(float(np.abs(pose).max()) for pose in poses)
+
+
+class StepDifferences(NamedTuple):
+    """The largest per-step differences of an optimized path from the plain one, relative to
+    ``scale`` (the largest of the plain networks' answers)."""
+
+    answers: float
+    estimates: float
+    scale: float
+
+    def within(self, tolerance: float) -> bool:
+        return max(self.answers, self.estimates) <= tolerance
+
+
+def step_differences(
+    artifact: Path, recording: Recording, plain_answers: list[np.ndarray], precision: str
+) -> StepDifferences:
+    """How far the optimized path in ``precision`` strays from the recorded plain run, step by
+    step: its estimates, and its networks' answers (no bias calibration, no symmetric average)
+    against ``plain_answers``."""
+    raw = {"calibrate_bias": False, "symmetric": False}
+    scale = largest_value(plain_answers)
+    answers = replay(recording, make_policy(artifact, precision=precision, **raw))
+    estimates = replay(recording, make_policy(artifact, precision=precision))
+    plain_estimates = [pose for _, pose in recording.calls]
+    return StepDifferences(
+        answers=largest_difference(answers, plain_answers) / scale,
+        estimates=largest_difference(estimates, plain_estimates) / scale,
+        scale=scale,
+    )
 
 
 def final_differences(plain: Any, other: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -153,10 +195,16 @@ def main() -> int:
 
     recording = Recording(make_policy(args.artifact, fast=False, precision="32-true"))
     runs = {"plain fp32": servo(recording, args.episodes, args.steps, args.scene)}
-    step_differences = {}
+    plain_answers = replay(
+        recording,
+        make_policy(
+            args.artifact, fast=False, precision="32-true", calibrate_bias=False, symmetric=False
+        ),
+    )
+    differences = {}
     for name, precision in precisions.items():
+        differences[name] = step_differences(args.artifact, recording, plain_answers, precision)
         optimized = make_policy(args.artifact, precision=precision)
-        step_differences[name] = replay(recording, optimized)
         runs[f"optimized {name}"] = servo(optimized, args.episodes, args.steps, args.scene)
     perturbed = Scaled(
         make_policy(args.artifact, fast=False, precision="32-true"), 1 + PERTURBATION
@@ -180,14 +228,14 @@ def main() -> int:
     print()
     failed = False
     estimates = sum(len(observation.episodes) for observation, _ in recording.calls)
-    for name, (absolute, relative) in step_differences.items():
-        ok = relative <= STEP_TOLERANCE[name] or absolute <= ABSOLUTE_TOLERANCE
+    for name, step in differences.items():
+        ok = step.within(STEP_TOLERANCE[name])
         failed |= not ok
         print(
-            f"numerics {name}: per-step estimates within {relative:.1e} of the plain path's "
-            f"(relative to its largest estimate; {absolute:.1e} absolute) over {estimates} "
-            f"estimates; tolerance {STEP_TOLERANCE[name]:g} relative or "
-            f"{ABSOLUTE_TOLERANCE:g} absolute: " + ("ok" if ok else "OVER")
+            f"numerics {name}: per-step network answers within {step.answers:.1e} and "
+            f"estimates within {step.estimates:.1e} of the plain path's (relative to its largest "
+            f"answer, {step.scale:.1e}) over {estimates} estimates; tolerance "
+            f"{STEP_TOLERANCE[name]:g}: " + ("ok" if ok else "OVER")
         )
     return 1 if failed else 0
 

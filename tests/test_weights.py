@@ -2,7 +2,8 @@
 
 Nothing here reaches the internet: url: sources download from a server on 127.0.0.1, and the
 timm and torchvision sources run with their library's download function replaced by one that
-writes a file where the library would.
+writes a file where the library would (and the hub's reachability check replaced by a pass), or
+against a hub endpoint on a closed port of 127.0.0.1.
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ import http.server
 import io
 import os
 import socket
+import subprocess
+import sys
 import threading
 import types
 from collections.abc import Callable, Iterator
@@ -22,7 +25,7 @@ import pytest
 import torch
 from torch import nn
 
-from vsbench import cli, hookimpl, notices
+from vsbench import cli, hookimpl, notices, weights
 from vsbench.errors import PluginError, UsageError
 from vsbench.models.backbone import (
     Backbone,
@@ -377,6 +380,60 @@ def test_doctor_names_the_fetch_command(caches: Path, fresh_plugins: None) -> No
 
 
 # ------------------------------------------------------------------- timm and torchvision
+
+
+@pytest.fixture(autouse=True)
+def hub_answers(monkeypatch: pytest.MonkeyPatch) -> None:
+    """In this process the hub always answers: its reachability check sends nothing."""
+    monkeypatch.setattr(weights, "check_hub_answers", lambda url: None)
+
+
+# Imports done before the clock starts, so that only the fetch is timed.
+FETCH_TIMED = """
+import sys, time
+import huggingface_hub, timm
+from vsbench import cli
+started = time.perf_counter()
+code = cli.main(["weights", "fetch", "resnet18"])
+print(f"{time.perf_counter() - started:.3f}")
+sys.exit(code)
+"""
+
+
+def test_an_unreachable_hub_fails_within_seconds_in_one_line(tmp_path: Path) -> None:
+    # Bound but not listening: a connection to it is refused at once, as offline.
+    with socket.socket() as closed:
+        closed.bind(("127.0.0.1", 0))
+        endpoint = f"http://127.0.0.1:{closed.getsockname()[1]}"
+        env = {
+            name: value
+            for name, value in os.environ.items()
+            if "proxy" not in name.lower() and not name.startswith("HF_")
+        }
+        env.update(
+            HF_ENDPOINT=endpoint,
+            HF_HUB_CACHE=str(tmp_path / "hf"),
+            TORCH_HOME=str(tmp_path / "torch"),
+            VSBENCH_HOME=str(tmp_path / "home"),
+        )
+        done = subprocess.run(
+            [sys.executable, "-c", FETCH_TIMED],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+    assert done.returncode == 2, done.stderr
+    # Before: 5 retries over about 25 s, each logged on stderr.
+    assert float(done.stdout.strip()) < 5.0
+    lines = done.stderr.splitlines()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith(
+        f"vsbench: error: cannot download {endpoint}/timm/resnet18.a1_in1k/resolve/main/"
+        "model.safetensors: the Hugging Face hub cannot be reached ("
+    )
+    assert "Connection refused" in lines[0]
+    assert not (tmp_path / "hf" / "models--timm--resnet18.a1_in1k").exists()
 
 
 def fake_hub_download(

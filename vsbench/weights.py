@@ -5,7 +5,8 @@ source kind goes through its library's own download code, into the folder
 ``Backbone.find_local_weights`` reads:
 
 - ``timm:TAG``: timm's Hugging Face hub download, into the HF hub cache; the file's SHA-256 is
-  checked against the one the hub names it by.
+  checked against the one the hub names it by. One HEAD request without retries comes first,
+  so that an unreachable hub fails in seconds rather than after the library's backoff.
 - ``torchvision:Enum.MEMBER``: ``torch.hub.load_state_dict_from_url`` with the weights enum's
   URL and ``check_hash``, into torch hub's checkpoints folder.
 - ``url:URL#sha256=HEX``: ``torch.hub.download_url_to_file`` with the declared SHA-256, into
@@ -42,6 +43,11 @@ from vsbench.models.backbone import (
 
 # Seconds without an answer before a download gives up (urllib waits forever otherwise).
 TIMEOUT_S = 60.0
+# Seconds the one request that checks the Hugging Face hub answers may take: a HEAD is one
+# round trip, so a hub that takes longer is as good as unreachable.
+HUB_CHECK_TIMEOUT_S = 5.0
+# The hub library's logger: it prints each retry of an unreachable hub on stderr.
+HUB_LOGGER = "huggingface_hub"
 # timm's weight files on the Hugging Face hub, in timm's order of preference.
 HF_FILES = ("model.safetensors", "pytorch_model.bin")
 
@@ -258,8 +264,10 @@ def _fetch_timm(name: str, source: WeightsSource) -> Path:
     try:
         for filename in files:
             url = hf_hub_url(repo, filename, revision=revision or None)
+            check_hub_answers(url)
             try:
-                path = Path(_hub.download_from_hf(config.hf_hub_id, filename, cache_dir=cache))
+                with _quiet_logger(HUB_LOGGER):
+                    path = Path(_hub.download_from_hf(config.hf_hub_id, filename, cache_dir=cache))
             except LocalEntryNotFoundError as exc:  # the hub cannot be reached
                 # The hub's own message is generic; the error under it says what went wrong.
                 cause = _one_line(exc.__cause__ or exc)
@@ -281,6 +289,41 @@ def _fetch_timm(name: str, source: WeightsSource) -> Path:
         for folder in new_folders:
             shutil.rmtree(folder, ignore_errors=True)
         raise
+
+
+def check_hub_answers(url: str) -> None:
+    """One HEAD request for ``url``, without retries; a one-line error where the hub does not
+    answer it. An answer of any status passes: the download says what it means.
+
+    Where the hub cannot be reached, huggingface_hub's download tries again five times over
+    about 25 s (its backoff), logging each try; offline that is only a slower way to fail."""
+    from huggingface_hub import get_hf_file_metadata
+    from huggingface_hub.errors import EntryNotFoundError, HfHubHTTPError
+
+    try:
+        with _quiet_logger(HUB_LOGGER):
+            get_hf_file_metadata(url, timeout=HUB_CHECK_TIMEOUT_S)
+    except (HfHubHTTPError, EntryNotFoundError):
+        return
+    except Exception as exc:  # noqa: BLE001 (the HTTP client and its errors vary by version)
+        raise UsageError(
+            f"cannot download {url}: the Hugging Face hub cannot be reached ({_one_line(exc)})"
+        ) from None
+
+
+@contextlib.contextmanager
+def _quiet_logger(name: str) -> Iterator[None]:
+    """Inside, logger ``name`` (and those under it) logs errors only: the fetch reports its
+    own outcome, in one line."""
+    import logging
+
+    logger = logging.getLogger(name)
+    level = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        logger.setLevel(level)
 
 
 def _check_hub_checksum(path: Path, url: str) -> None:

@@ -597,5 +597,17 @@ class TabletopScene(Scene):
 
     def close(self) -> None:
         if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+            renderer, self._renderer = self._renderer, None
+            close_renderer(renderer)
+
+
+def close_renderer(renderer: Any) -> None:
+    """Close a ``mujoco.Renderer`` in its own GL context.
+
+    ``Renderer.close`` frees its GL objects (textures, framebuffers) in whichever context is
+    current: after another scene's render that is the other scene's, whose objects of the same
+    numbers it would delete. Its context current first, it frees its own."""
+    context = getattr(renderer, "_gl_context", None)  # None where MUJOCO_GL makes no context
+    if context is not None:
+        context.make_current()
+    renderer.close()

@@ -38,17 +38,48 @@ def artifact(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return method.write_artifact(out, {"encoder": "ours_resnet18", "networks": ["lsd"]})
 
 
-def test_replay_measures_the_difference_of_a_rescaled_policy(numerics, artifact) -> None:
+@pytest.fixture(scope="module")
+def recording(numerics, artifact):
     recording = numerics.Recording(numerics.make_policy(artifact, fast=False))
     numerics.servo(recording, 2, 4, "tabletop")
+    return recording
+
+
+def test_replay_measures_the_difference_of_a_rescaled_policy(numerics, artifact, recording):
     assert len(recording.calls) == 4
-    same = numerics.make_policy(artifact, fast=False)
-    assert numerics.replay(recording, same) == (0.0, 0.0)
+    recorded = [pose for _, pose in recording.calls]
+    same = numerics.replay(recording, numerics.make_policy(artifact, fast=False))
+    assert numerics.largest_difference(same, recorded) == 0.0
     rescaled = numerics.Scaled(numerics.make_policy(artifact, fast=False), 1.01)
     # Every estimate is 1 % larger: the largest difference is 1 % of the largest estimate.
-    absolute, relative = numerics.replay(recording, rescaled)
-    assert relative == pytest.approx(0.01, rel=1e-6)
-    assert absolute > 0
+    difference = numerics.largest_difference(numerics.replay(recording, rescaled), recorded)
+    assert difference / numerics.largest_value(recorded) == pytest.approx(0.01, rel=1e-6)
+
+
+def test_a_wrong_fast_path_is_over_tolerance(numerics, artifact, recording, monkeypatch):
+    from vsbench.hardware import cpu_has_fast_bf16
+
+    precision, name = ("bf16-mixed", "bf16") if cpu_has_fast_bf16() else ("32-true", "fp32")
+    plain_answers = numerics.replay(
+        recording,
+        numerics.make_policy(
+            artifact, fast=False, precision="32-true", calibrate_bias=False, symmetric=False
+        ),
+    )
+    right = numerics.step_differences(artifact, recording, plain_answers, precision)
+    assert right.within(numerics.STEP_TOLERANCE[name]), right
+
+    make_policy = numerics.make_policy
+
+    def scaled_fast_path(artifact, **options):
+        policy = make_policy(artifact, **options)
+        return policy if options.get("fast") is False else numerics.Scaled(policy, 1.2)
+
+    monkeypatch.setattr(numerics, "make_policy", scaled_fast_path)
+    wrong = numerics.step_differences(artifact, recording, plain_answers, precision)
+    # Answers 20 % too large are 20 % of the largest answer off, whatever bf16's rounding.
+    assert wrong.answers == pytest.approx(0.2, abs=0.02)
+    assert not wrong.within(numerics.STEP_TOLERANCE[name])
 
 
 def test_a_run_reports_the_fast_path_within_tolerance(numerics, artifact, monkeypatch, capsys):

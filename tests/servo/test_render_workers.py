@@ -1,8 +1,12 @@
 """Render workers: the same run for any worker count; a worker that dies once is replaced, one
-that dies again is a one-line error."""
+that dies again is a one-line error; workers close their scenes, and a run leaves no
+"Exception ignored" on stderr."""
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -135,6 +139,56 @@ def test_a_worker_that_raises_stops_the_run_with_one_line(
         run_episodes(scene, Truth(), "proximal", 4, ServoSettings(steps=2), workers=2)
     message = str(caught.value)
     assert message == "a render worker failed: RuntimeError: renderer lost its context"
+
+
+CLOSING_SCENE = '''
+import os
+
+import numpy as np
+
+from vsbench.scenes import Scene
+
+
+class ClosingScene(Scene):
+    """Renders grey images; close() notes the process that closed it in {log}."""
+
+    def nominal_pose(self):
+        pose = np.eye(4)
+        pose[2, 3] = -0.5
+        return pose
+
+    def render(self, poses):
+        return np.full((len(poses), self.size, self.size, 3), 128, dtype=np.uint8)
+
+    def close(self):
+        with open({log!r}, "a") as log:
+            log.write(f"{os.getpid()}\\n")
+'''
+
+
+@pytest.mark.timeout(60)
+def test_render_workers_close_their_scenes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    log = tmp_path / "closed"
+    (tmp_path / "closing_scene.py").write_text(CLOSING_SCENE.replace("{log!r}", repr(str(log))))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    scene = __import__("closing_scene").ClosingScene(size=8)
+    run_episodes(scene, Truth(), "proximal", 2, ServoSettings(steps=1), workers=2)
+    closed_by = log.read_text().split() if log.exists() else []
+    assert len(closed_by) == 2 and len(set(closed_by)) == 2, closed_by
+    assert str(os.getpid()) not in closed_by  # the caller's scene stays the caller's to close
+
+
+@pytest.mark.timeout(120)
+def test_a_servo_with_render_workers_leaves_no_exception_on_stderr() -> None:
+    code = (
+        "from vsbench import cli\n"
+        "raise SystemExit(cli.main(['servo', '--method', 'oracle', '--episodes', '2',"
+        " '--steps', '2', '--size', '32', '--workers', '2']))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert "Exception ignored" not in done.stderr, done.stderr[-2000:]
+    assert "Traceback" not in done.stderr, done.stderr[-2000:]
 
 
 def test_a_scene_class_the_workers_cannot_import_is_refused() -> None:

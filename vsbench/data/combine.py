@@ -71,6 +71,9 @@ def combine_datasets(sources: Sequence[str | Path], out: str | Path) -> Path:
         "format_version": fmt.FORMAT_VERSION,
         "key": key,
         "complete": True,
+        # The code that rendered the sources (their keys, and so this one, hold it already);
+        # None where a source predates code identities.
+        "code": _sources_code(manifests),
         "combined_from": [
             {
                 "name": folder.name,
@@ -95,3 +98,12 @@ def combine_datasets(sources: Sequence[str | Path], out: str | Path) -> Path:
     }
     fmt.write_json_atomic(out / fmt.MANIFEST, combined)
     return out
+
+
+def _sources_code(manifests: list[dict[str, Any]]) -> dict[str, str] | None:
+    code: dict[str, str] = {}
+    for manifest in manifests:
+        if not manifest.get("code"):
+            return None
+        code.update(manifest["code"])
+    return code

@@ -54,11 +54,23 @@ _worker_scene: dict[str, Scene] = {}
 def _init_render_worker(
     scene_cls: type[Scene], seed: int, randomization: Randomization, size: int
 ) -> None:
+    from multiprocessing.util import Finalize
+
     from vsbench.data.generate import _init_worker
 
     # One thread per worker, Ctrl-C left to the parent, and gone with the parent.
     _init_worker(None)
     _worker_scene["scene"] = scene_cls(seed=seed, randomization=randomization, size=size)
+    # Closed as the worker process ends, before the interpreter's exit: there, mujoco's atexit
+    # eglTerminate runs first and the scene's renderer would be freed after it, making GL calls
+    # on a terminated display (or failing with "Exception ignored in ... __del__").
+    Finalize(None, _close_worker_scene, exitpriority=0)
+
+
+def _close_worker_scene() -> None:
+    scene = _worker_scene.pop("scene", None)
+    if scene is not None:
+        scene.close()
 
 
 def _render_slice(seeds: list[int], poses: np.ndarray) -> np.ndarray:

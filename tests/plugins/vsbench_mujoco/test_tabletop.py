@@ -216,6 +216,17 @@ def test_rendering_then_training_in_one_process_does_not_crash():
     assert done.stdout.strip().endswith("ok")
 
 
+def test_closing_a_scene_leaves_another_scenes_renders_as_they_were() -> None:
+    from vsbench_mujoco.tabletop import TabletopScene
+
+    with TabletopScene(size=SIZE) as first, TabletopScene(size=SIZE) as second:
+        pose = second.nominal_pose()[None]
+        first.render(pose)
+        before = second.render(pose)  # the second scene's GL context is the current one
+        first.close()
+        np.testing.assert_array_equal(second.render(pose), before)
+
+
 def test_goal_factor_moves_the_reference_camera_and_the_brick() -> None:
     from vsbench_mujoco.tabletop import GOAL_BRICK_SHIFT, GOAL_CAMERA_RANGES, TabletopScene
 
