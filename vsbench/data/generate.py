@@ -210,6 +210,11 @@ def _init_worker(queue: Any) -> None:
     # A terminal's Ctrl-C reaches the whole process group: the parent handles it alone.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent()
+    # Close the worker's scene as the process ends, before the interpreter's exit handlers:
+    # there mujoco shuts EGL down, and a renderer freed after that prints EGL errors.
+    from multiprocessing.util import Finalize
+
+    Finalize(None, close_worker_scene, exitpriority=0)
 
 
 def _die_with_parent() -> None:
