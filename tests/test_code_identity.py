@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from vsbench import code_identity
-from vsbench.code_identity import CodeIdentityError, closure, module_identity
+from vsbench import code_identity as identities
+from vsbench.code_identity import CodeIdentityError, code_identity, module_identity
 
 ROOT = Path(__file__).parents[1]
 
@@ -65,12 +65,12 @@ def package(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Iterator[Path]:
     yield folder
     for name in [n for n in sys.modules if n == "idpkg" or n.startswith("idpkg.")]:
         del sys.modules[name]
-    code_identity.clear_cache()
+    identities.clear_cache()
 
 
 def identity_of(path: Path, text: str) -> str:
     path.write_text(text)
-    code_identity.clear_cache()
+    identities.clear_cache()
     return module_identity("idpkg.b")
 
 
@@ -88,7 +88,7 @@ def test_any_change_to_what_runs_is_another_identity(package, text) -> None:
 
 
 def test_a_closure_follows_imports_in_functions_and_through_the_api(package) -> None:
-    found = closure(["idpkg.a"])
+    found = code_identity(["idpkg.a"])
     assert {"idpkg.a", "idpkg.b", "vsbench.geometry"} <= set(found)
     # Never run: imports under TYPE_CHECKING. Only re-exports: vsbench.api itself.
     assert "idpkg.c" not in found
@@ -97,21 +97,21 @@ def test_a_closure_follows_imports_in_functions_and_through_the_api(package) -> 
     assert not [name for name in found if name.split(".")[0] not in ("idpkg", "vsbench")]
 
 
-def test_an_edit_in_an_imported_module_changes_the_closure(package) -> None:
-    first = closure(["idpkg.a"])
+def test_an_edit_in_an_imported_module_changes_the_code_identity(package) -> None:
+    first = code_identity(["idpkg.a"])
     (package / "b.py").write_text("DEPTH = 3\n")
-    code_identity.clear_cache()
-    assert closure(["idpkg.a"]) != first
+    identities.clear_cache()
+    assert code_identity(["idpkg.a"]) != first
     (package / "c.py").write_text("X = 2\n")  # not imported by a
-    code_identity.clear_cache()
-    second = closure(["idpkg.a"])
+    identities.clear_cache()
+    second = code_identity(["idpkg.a"])
     (package / "c.py").write_text("X = 3\n")
-    code_identity.clear_cache()
-    assert closure(["idpkg.a"]) == second
+    identities.clear_cache()
+    assert code_identity(["idpkg.a"]) == second
 
 
 def test_orchestrating_core_modules_are_left_out_and_not_followed() -> None:
-    found = closure(["vsbench.suites.regression_task"])
+    found = code_identity(["vsbench.suites.regression_task"])
     assert "vsbench.training.train" in found  # computes what the cell reports
     assert "vsbench.suites.results" not in found  # the schema results are written in
     assert "vsbench.training.progress" not in found  # the live display
@@ -120,9 +120,9 @@ def test_orchestrating_core_modules_are_left_out_and_not_followed() -> None:
 
 def test_a_module_that_cannot_be_parsed_is_one_line_naming_it(package) -> None:
     (package / "b.py").write_text("def broken(:\n")
-    code_identity.clear_cache()
+    identities.clear_cache()
     with pytest.raises(CodeIdentityError) as raised:
-        closure(["idpkg.a"])
+        code_identity(["idpkg.a"])
     message = str(raised.value)
     assert "b.py line 1" in message and "\n" not in message
 
@@ -154,7 +154,7 @@ def test_a_core_module_in_neither_list_is_refused_by_name(monkeypatch) -> None:
 
     monkeypatch.setattr(core_modules, "COMPUTING", core_modules.COMPUTING - {"vsbench.losses"})
     with pytest.raises(CodeIdentityError, match="core module vsbench.losses is in neither list"):
-        closure(["vsbench.training.train"])
+        code_identity(["vsbench.training.train"])
 
 
 def test_the_architecture_page_lists_both_lists() -> None:

@@ -99,6 +99,10 @@ _LAZY: dict[str, str] = {
     "gaussian_blur": "vsbench.scene_randomization",
     "random_colour": "vsbench.scene_randomization",
     "scatter": "vsbench.scene_randomization",
+    # rendering helpers of MuJoCo scenes
+    "open_renderer": "vsbench.rendering",
+    "close_renderer": "vsbench.rendering",
+    "set_lights": "vsbench.rendering",
     # geometry and metrics
     "inverse_label": "vsbench.geometry",
     "relative_pose_label": "vsbench.geometry",

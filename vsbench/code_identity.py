@@ -196,8 +196,9 @@ def _core_kind(name: str) -> str:
     )
 
 
-def closure(roots: Iterable[str]) -> dict[str, str]:
-    """Module -> identity over the import closure of ``roots`` (see the module docstring)."""
+def code_identity(roots: Iterable[str]) -> dict[str, str]:
+    """What keys a cached result by the code that computed it: module -> identity over the
+    import closure of ``roots`` (see the module docstring)."""
     roots = sorted(set(roots))
     followed = {CORE} | {_top(root) for root in roots}
     identities: dict[str, str] = {}
@@ -213,11 +214,6 @@ def closure(roots: Iterable[str]) -> dict[str, str]:
         identities[name] = module_identity(name)
         stack.extend(m for m in imported_modules(name, followed) if m not in seen)
     return dict(sorted(identities.items()))
-
-
-def code_identity(roots: Iterable[str]) -> dict[str, str]:
-    """What keys a cached result by the code that computed it: ``closure(roots)``."""
-    return closure(roots)
 
 
 def is_current(recorded: dict[str, str]) -> bool:

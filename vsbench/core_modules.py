@@ -33,6 +33,7 @@ COMPUTING: frozenset[str] = frozenset(
         "vsbench.models.modules",
         "vsbench.offsets",
         "vsbench.recipes",
+        "vsbench.rendering",
         "vsbench.scene_randomization",
         "vsbench.scenes",
         "vsbench.servo",

@@ -94,9 +94,9 @@ class MetaSwitch(Method):
         start from the LSD regressor that lsd_only trains with ``epochs`` set to it (the same
         loss, pair fractions, seed and data; trained once and shared with lsd_only and the
         switches), its pose head on both pose heads; the meta learning rate and ``head_lr``
-        then default to the schedule's ``finetune_lr``. ``schedule``: fields of the profile's training
-        schedule (``batch_size`` is each support and query batch, per task; ``lr`` the meta
-        learning rate; ``loss`` the pose loss).
+        then default to the schedule's ``finetune_lr``. ``schedule``: fields of the profile's
+        training schedule (``batch_size`` is each support and query batch, per task; ``lr``
+        the meta learning rate; ``loss`` the pose loss).
         """
         from vsbench_maml.training import (
             MetaSettings,

@@ -64,8 +64,9 @@ def calibrate_threshold(lsd: Path, ssd: Path, max_pairs: int = 4000) -> dict[str
 class VanillaSwitch(Method):
     """Two CNNs (LSD, SSD): the SSD one takes over below a photometric-error threshold.
 
-    The paper's "Vanilla-switch". ``fit`` calibrates the threshold with ``calibrate_threshold`` and stores it in
-    ``method.json``; ``policy(threshold=...)`` overrides it. The switch latches by default.
+    The paper's "Vanilla-switch". ``fit`` calibrates the threshold with
+    ``calibrate_threshold`` and stores it in ``method.json``; ``policy(threshold=...)``
+    overrides it. The switch latches by default.
     """
 
     name = "vanilla_switch"

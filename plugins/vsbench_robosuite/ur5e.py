@@ -684,52 +684,26 @@ class UR5eScene(Scene):
         )
 
     def _set_lights(self, rng: np.random.Generator | None) -> None:
-        import numpy as np
+        from vsbench.api import set_lights
 
-        m = self.model
-        centre = np.array([*BRICK_XY, TABLE_TOP])
-        if rng is None:
-            count = 2
-            positions = centre + np.array([[0.8, 0.6, 1.6], [-0.4, -0.8, 1.4]])
-            colours = np.array([[0.7, 0.7, 0.7], [0.4, 0.4, 0.4]])
-            ambient = 0.15
-        else:
-            count = int(rng.integers(1, MAX_LIGHTS + 1))
-            positions = centre + np.column_stack(
-                [
-                    rng.uniform(-1.2, 1.2, count),
-                    rng.uniform(-1.2, 1.2, count),
-                    rng.uniform(0.8, 2.0, count),
-                ]
-            )
-            intensity = rng.uniform(0.6, 1.6) * rng.dirichlet(np.ones(count))
-            tint = 1.0 - 0.4 * rng.random((count, 3))
-            colours = intensity[:, None] * tint / tint.max(axis=1, keepdims=True)
-            ambient = rng.uniform(0.1, 0.35)
-        m.vis.headlight.ambient[:] = ambient
-        for i, light in enumerate(self._lights):
-            on = i < count
-            m.light_active[light] = on
-            m.light_castshadow[light] = on and self.randomization.shadows
-            if not on:
-                continue
-            aim = centre if rng is None else centre + np.append(rng.uniform(-0.3, 0.3, 2), 0.0)
-            direction = aim - positions[i]
-            m.light_pos[light] = positions[i]
-            m.light_dir[light] = direction / np.linalg.norm(direction)
-            m.light_diffuse[light] = colours[i]
-            m.light_specular[light] = 0.3 * colours[i]
-            m.light_ambient[light] = 0.0
+        set_lights(
+            self.model,
+            self._lights,
+            rng,
+            centre=(*BRICK_XY, TABLE_TOP),
+            fixed_offsets=((0.8, 0.6, 1.6), (-0.4, -0.8, 1.4)),
+            spread=1.2,
+            heights=(0.8, 2.0),
+            shadows=self.randomization.shadows,
+        )
 
     # ----------------------------------------------------------------- rendering
 
     def _ready_renderer(self) -> Any:
         if self._renderer is None:
-            mujoco = self._mujoco
-            self._renderer = mujoco.Renderer(self.model, self.size, self.size)
-            flags = self._renderer.scene.flags
-            flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.randomization.shadows
-            flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = False
+            from vsbench.api import open_renderer
+
+            self._renderer = open_renderer(self.model, self.size, self.randomization.shadows)
         return self._renderer
 
     def _degrade(self, image: np.ndarray, pose: np.ndarray) -> np.ndarray:
@@ -770,20 +744,10 @@ class UR5eScene(Scene):
 
     def close(self) -> None:
         if self._renderer is not None:
+            from vsbench.api import close_renderer
+
             renderer, self._renderer = self._renderer, None
             close_renderer(renderer)
         if self.env is not None:
             self.env.close()
             self.env = None
-
-
-def close_renderer(renderer: Any) -> None:
-    """Close a ``mujoco.Renderer`` in its own GL context.
-
-    ``Renderer.close`` frees its GL objects (textures, framebuffers) in whichever context is
-    current: after another scene's render that is the other scene's, whose objects of the same
-    numbers it would delete. Its context current first, it frees its own."""
-    context = getattr(renderer, "_gl_context", None)  # None where MUJOCO_GL makes no context
-    if context is not None:
-        context.make_current()
-    renderer.close()
