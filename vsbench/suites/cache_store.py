@@ -211,11 +211,23 @@ def cell_state(folder: Path, suites: _SuiteLookup) -> tuple[str, str, str, list[
     if mine is None:
         return STALE, "its suite has no such cell now", what, networks
     if mine != stored:
-        changed = [
-            part for part in ("config", "datasets", "code") if mine[part] != stored.get(part)
-        ]
-        return STALE, f"its {' and '.join(changed)} changed", what, networks
+        return STALE, f"its {_what_changed(mine, stored)} changed", what, networks
     return CURRENT, "", what, networks
+
+
+def _what_changed(current: dict[str, Any], stored: dict[str, Any]) -> str:
+    """The parts of a cell's identity that differ, in words: "code", "config (suite)"."""
+    parts = []
+    for part in ("config", "datasets", "code"):
+        now, then = current.get(part), stored.get(part)
+        if now == then:
+            continue
+        if part == "config" and isinstance(now, dict) and isinstance(then, dict):
+            fields = sorted(k for k in {*now, *then} if now.get(k) != then.get(k))
+            parts.append(f"config ({', '.join(fields)})")
+        else:
+            parts.append(part)
+    return " and ".join(parts)
 
 
 def cell_entries() -> list[CacheEntry]:
@@ -245,7 +257,11 @@ def entries(sizes: bool = True) -> list[CacheEntry]:
             for key in cell.networks:
                 if key in networks and networks[key].state == STALE:
                     networks[key].state, networks[key].reason = cell.state, "a current cell uses it"
-    found = [*cells, *networks.values(), *datasets.values()]
+    found = [
+        *sorted(cells, key=lambda e: (e.what, e.state)),
+        *sorted(networks.values(), key=lambda e: (e.what, e.state)),
+        *sorted(datasets.values(), key=lambda e: (e.what, e.state)),
+    ]
     if sizes:
         for entry in found:
             entry.size = folder_size(entry.path)
