@@ -17,6 +17,24 @@ FIXTURES = Path(__file__).parent / "fixtures"
 PLUGIN_PATH = FIXTURES / "plugin_path"
 
 
+def _vsbench_environment() -> dict[str, str]:
+    return {key: value for key, value in os.environ.items() if key.startswith("VSBENCH_")}
+
+
+VSBENCH_ENVIRONMENT_AT_START = _vsbench_environment()
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    """Fail the run where the VSBENCH_ variables did not end as they started: a fixture that
+    sets one (VSBENCH_HOME, say) must undo it, or a later run in this process, and every test
+    after it, would see it. Session fixtures are torn down before this hook."""
+    left = _vsbench_environment()
+    if left != VSBENCH_ENVIRONMENT_AT_START:
+        changed = sorted(set(left.items()) ^ set(VSBENCH_ENVIRONMENT_AT_START.items()))
+        print(f"\nthe tests left the environment changed: {changed}")
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
 @pytest.fixture
 def fresh_plugins(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
     """Reload plugins for this test and again after it, so environment changes stay local."""
@@ -53,24 +71,20 @@ def fixture_plugin_on_path(monkeypatch: pytest.MonkeyPatch, fresh_plugins: None)
 
 
 @pytest.fixture(scope="session")
-def datasets(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Path]]:
+def datasets(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """An LSD set of 10 pairs in 3 shards and an SSD set of 4 pairs, both 32²."""
     from vsbench.data.generate import generate_dataset, make_spec
 
     size = 32
 
     root = tmp_path_factory.mktemp("datasets")
-    previous = os.environ.get("VSBENCH_HOME")
-    os.environ["VSBENCH_HOME"] = str(root / "home")
-    try:
+    # Generating takes the home's lock: a private home while it runs, and VSBENCH_HOME as it
+    # was once it is done (or failed), so that no test after it sees this one.
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("VSBENCH_HOME", str(root / "home"))
         lsd = make_spec(preset="lsd", n=10, size=size, seed=0, shard_size=4)
         ssd = make_spec(preset="ssd", n=4, size=size, seed=1, shard_size=4)
-        yield {
+        return {
             "lsd": generate_dataset(lsd, root / "lsd", progress=False),
             "ssd": generate_dataset(ssd, root / "ssd", progress=False),
         }
-    finally:
-        if previous is None:
-            os.environ.pop("VSBENCH_HOME", None)
-        else:
-            os.environ["VSBENCH_HOME"] = previous

@@ -421,9 +421,15 @@ def test_the_method_servos_in_closed_loop(artifact: Path) -> None:
     )
     assert run.scene["size"] == SIZE
     assert run.policy["calibrate_bias"] is True
+    assert len(run.episodes) == 2
     for episode in run.episodes:
-        assert len(episode.mode) == 2 or episode.diverged
+        # Two steps under the speed limits cannot take a camera 2 m off (diverge_pe): an
+        # episode that diverged had a non-finite estimate.
+        assert not episode.diverged, episode.diverged_reason
+        assert not episode.blocked, episode.blocked_reason
+        assert episode.steps_run == 2 and len(episode.mode) == 2
         assert set(episode.mode) <= {MODE_LSD, MODE_SSD}
+        assert np.isfinite(episode.pe).all() and np.isfinite(episode.velocity).all()
 
 
 # --------------------------------------------------------------------------- suite and tests

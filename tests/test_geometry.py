@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 import torch
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from scipy.linalg import expm
 from scipy.spatial.transform import Rotation
@@ -32,6 +32,14 @@ from vsbench.geometry import (
 
 PROPERTY = settings(max_examples=200, deadline=None)
 
+# What float64 gives: about 1e-15 in matrix entries and θu everywhere (measured over 10⁵ draws
+# of these strategies), except within 1000 rounding units of sin θ = 0 at π, where
+# matrix_to_theta_u picks the sign of u by a fixed rule (geometry._SIGN_TOLERANCE_EPS): there
+# u and −u are both right, and their matrices differ by 2 sin θ·[u]×, up to 2·1000·eps ≈
+# 4.4e-13. The tolerances of 1e-12 are bounds, not luck, so the draws need no fixed seed; the
+# sign-rule zone is drawn on purpose (Hypothesis alone rarely lands within 2e-13 of π).
+NEAR_PI_ATOL = 1e-12
+
 # ---------------------------------------------------------------------------------------------
 # strategies
 # ---------------------------------------------------------------------------------------------
@@ -44,7 +52,9 @@ unit_axes = (
 )
 angles_any = st.floats(0.0, np.pi)
 angles_near_zero = st.one_of(st.just(0.0), st.floats(0.0, 1e-6), st.floats(0.0, 1e-3))
-angles_near_pi = st.one_of(st.just(np.pi), st.floats(np.pi - 1e-6, np.pi))
+angles_near_pi = st.one_of(
+    st.just(np.pi), st.floats(np.pi - 1e-6, np.pi), st.floats(np.pi - 1e-12, np.pi)
+)
 angles = st.one_of(angles_any, angles_near_zero, angles_near_pi)
 # Strictly below π, where θu is unique; the sign of u is lost in rounding within ~1e-12 of π.
 angles_below_pi = st.one_of(
@@ -119,24 +129,31 @@ def test_matrix_to_theta_u_inverts_scipy_below_pi(tu: np.ndarray) -> None:
 
 @PROPERTY
 @given(rotvecs(angles))
+@example(np.array([0.0, 0.6, 0.8]) * (np.pi - 2e-13))  # inside the sign-rule zone
+@example(np.array([0.0, 0.6, 0.8]) * (np.pi - 5e-13))  # just outside it
 def test_matrix_to_theta_u_is_a_rotation_vector_of_the_matrix(tu: np.ndarray) -> None:
     R = Rotation.from_rotvec(tu).as_matrix()
     got = matrix_to_theta_u(R)
     assert np.linalg.norm(got) <= np.pi + 1e-15
-    np.testing.assert_allclose(theta_u_to_matrix(got), R, atol=1e-14, rtol=0)
+    np.testing.assert_allclose(theta_u_to_matrix(got), R, atol=NEAR_PI_ATOL, rtol=0)
+    if np.pi - np.linalg.norm(tu) > 1e-12:  # outside the sign-rule zone: float64 rounding
+        np.testing.assert_allclose(theta_u_to_matrix(got), R, atol=1e-14, rtol=0)
     assert same_rotation_vector(got, tu, atol=1e-12)
     assert same_rotation_vector(got, Rotation.from_matrix(R).as_rotvec(), atol=1e-12)
 
 
 @PROPERTY
 @given(unit_axes)
+@example(np.array([1.0, 2.0, -2.0]) / 3)  # two components of the same magnitude
 def test_theta_u_at_exactly_pi_has_a_fixed_sign(axis: np.ndarray) -> None:
     R = 2.0 * np.outer(axis, axis) - np.eye(3)  # a half turn about axis: R + I = 2uuᵀ
     got = matrix_to_theta_u(R)
     assert np.linalg.norm(got) == pytest.approx(np.pi, abs=1e-12)
     assert same_rotation_vector(got, np.pi * axis, atol=1e-12)
-    largest = np.argmax(np.abs(got))
-    assert got[largest] > 0
+    # The largest component is positive; where components tie in magnitude (within rounding,
+    # as for the axis (1, 2, −2) / 3), one of them is.
+    largest = np.abs(got) >= np.abs(got).max() - 1e-12
+    assert got[largest].max() > 0
 
 
 def test_theta_u_of_identity_and_half_turns() -> None:

@@ -7,15 +7,18 @@ import math
 import numpy as np
 import pytest
 import torch
+from scipy.spatial.transform import Rotation
 
 from vsbench.geometry import theta_u_to_matrix_torch
 from vsbench.metrics import (
     bootstrap_mean_ci,
     constant_predictor_metrics,
     derangement,
+    median,
     pair_losses,
     pose_metrics,
     regression_loss,
+    rotation_errors,
 )
 
 
@@ -37,11 +40,76 @@ def test_median_errors_in_metres_and_radians() -> None:
     assert metrics["n"] == 3
 
 
-def test_rotation_error_is_the_geodesic_angle() -> None:
-    # Two rotations about the same axis differ by the difference of their angles.
-    label = torch.tensor([[0.0, 0.0, 0.0, 0.0, 0.0, 0.4]])
-    pred = torch.tensor([[0.0, 0.0, 0.0, 0.0, 0.0, 0.1]])
-    assert pose_metrics(pred, label)["median_r_rad"] == pytest.approx(0.3, abs=1e-6)
+def test_medians_of_an_even_count_are_the_mean_of_the_two_middle_values() -> None:
+    # Four pairs: translation errors 0.1, 0.4, 0.2, 0.3 m along different axes, rotation
+    # errors 0.1, 0.4, 0.2, 0.3 rad about different axes. Both medians are 0.25, not the
+    # lower middle value 0.2 (docs/conventions.md).
+    label = torch.zeros(4, 6)
+    pred = torch.zeros(4, 6)
+    pred[[0, 1, 2, 3], [0, 1, 2, 0]] = torch.tensor([0.1, 0.4, 0.2, -0.3])
+    pred[[0, 1, 2, 3], [3, 4, 5, 3]] = torch.tensor([0.1, -0.4, 0.2, 0.3])
+    metrics = pose_metrics(pred, label)
+    assert metrics["median_t_m"] == pytest.approx(0.25, abs=1e-7)
+    assert metrics["median_r_rad"] == pytest.approx(0.25, abs=1e-7)
+    assert median([3.0, 1.0, 4.0, 2.0]) == 2.5 and median(torch.tensor([3.0, 1.0, 2.0])) == 2.0
+
+
+def geodesic_angles(prediction: np.ndarray, label: np.ndarray) -> np.ndarray:
+    """The angle of R̂ᵀR by scipy, an implementation independent of vsbench's."""
+    predicted = Rotation.from_rotvec(prediction[:, 3:].astype(np.float64))
+    true = Rotation.from_rotvec(label[:, 3:].astype(np.float64))
+    return (predicted.inv() * true).magnitude()
+
+
+def test_rotation_error_is_the_geodesic_angle_between_any_rotations() -> None:
+    rng = np.random.default_rng(0)
+
+    def rotation_vectors(angles: np.ndarray) -> np.ndarray:
+        axes = rng.normal(size=(len(angles), 3))
+        return axes / np.linalg.norm(axes, axis=1, keepdims=True) * angles[:, None]
+
+    n = 300
+    # Float32, as pose_metrics takes them; angles anywhere in [0, π] and within 1e-3 of π.
+    far = rng.uniform(0.0, np.pi, n // 2)
+    near_pi = np.pi - rng.uniform(0.0, 1e-3, n - n // 2)
+    prediction = np.zeros((n, 6), dtype=np.float32)
+    label = np.zeros((n, 6), dtype=np.float32)
+    prediction[:, 3:] = rotation_vectors(np.concatenate([far, near_pi]))
+    label[:, 3:] = rotation_vectors(rng.permutation(np.concatenate([far, near_pi])))
+    expected = geodesic_angles(prediction, label)
+    errors = rotation_errors(torch.from_numpy(prediction), torch.from_numpy(label)).numpy()
+    np.testing.assert_allclose(errors, expected, atol=1e-7, rtol=0)
+    assert pose_metrics(prediction, label)["median_r_rad"] == pytest.approx(
+        np.median(expected), abs=1e-7
+    )
+    # The vector difference is no stand-in: it differs by far more than the tolerance.
+    difference = np.linalg.norm(prediction[:, 3:] - label[:, 3:], axis=1)
+    assert np.max(np.abs(difference - expected)) > 1.0
+
+
+@pytest.mark.parametrize(
+    ("prediction", "label", "angle"),
+    [
+        # About opposite axes, 1e-3 short of a half turn each: rotations 2e-3 apart.
+        ([0.0, 0.0, np.pi - 1e-3], [0.0, 0.0, -(np.pi - 1e-3)], 2e-3),
+        # The same axis both ways past π/2: 6 rad apart as vectors, 2π − 6 as rotations.
+        ([3.0, 0.0, 0.0], [-3.0, 0.0, 0.0], 2 * np.pi - 6.0),
+        # A half turn from the identity, about a tilted axis.
+        ([np.pi / np.sqrt(2), 0.0, np.pi / np.sqrt(2)], [0.0, 0.0, 0.0], np.pi),
+        # A quarter turn about x against a quarter turn about y: 2π/3 apart.
+        ([np.pi / 2, 0.0, 0.0], [0.0, np.pi / 2, 0.0], 2 * np.pi / 3),
+    ],
+    ids=["opposite_axes_near_pi", "same_axis_wrapping", "half_turn", "quarter_turns"],
+)
+def test_rotation_error_by_hand(prediction: list[float], label: list[float], angle: float) -> None:
+    prediction_row = np.array([[0.0, 0.0, 0.0, *prediction]], dtype=np.float32)
+    label_row = np.array([[0.0, 0.0, 0.0, *label]], dtype=np.float32)
+    error = pose_metrics(prediction_row, label_row)["median_r_rad"]
+    assert error == pytest.approx(float(geodesic_angles(prediction_row, label_row)[0]), abs=1e-7)
+    assert error == pytest.approx(angle, abs=1e-6)  # float32 inputs: ~1e-7 rad apart
+
+
+def test_rotation_matrix_turns_x_into_y_about_z() -> None:
     rotation = theta_u_to_matrix_torch(
         torch.tensor([[0.0, 0.0, math.pi / 2]], dtype=torch.float64)
     )[0]

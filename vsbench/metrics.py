@@ -104,8 +104,18 @@ def translation_errors(prediction: torch.Tensor, label: torch.Tensor) -> torch.T
     return torch.linalg.vector_norm(prediction[:, :3].double() - label[:, :3].double(), dim=-1)
 
 
+def median(values: Any) -> float:
+    """The median as ``numpy.median`` takes it: the middle value of an odd count, the mean of
+    the two middle values of an even one (``torch.median`` would take the lower one). The
+    offline and the servo metrics both use this definition (``docs/conventions.md``)."""
+    if isinstance(values, torch.Tensor):
+        values = values.detach().cpu().numpy()
+    return float(np.median(np.asarray(values, dtype=np.float64)))
+
+
 def pose_metrics(prediction: Any, label: Any, beta: float = BETA) -> dict[str, float]:
-    """``rl``, ``median_t_m`` and ``median_r_rad`` of ``(N, 6)`` predictions against labels."""
+    """``rl``, ``median_t_m`` and ``median_r_rad`` (``median``) of ``(N, 6)`` predictions
+    against labels."""
     prediction = torch.as_tensor(prediction).detach().cpu().float()
     label = torch.as_tensor(label).detach().cpu().float()
     if prediction.shape != label.shape or prediction.ndim != 2 or prediction.shape[1] != 6:
@@ -115,8 +125,8 @@ def pose_metrics(prediction: Any, label: Any, beta: float = BETA) -> dict[str, f
         )
     return {
         "rl": regression_loss(prediction, label, beta),
-        "median_t_m": float(translation_errors(prediction, label).median()),
-        "median_r_rad": float(rotation_errors(prediction, label).median()),
+        "median_t_m": median(translation_errors(prediction, label)),
+        "median_r_rad": median(rotation_errors(prediction, label)),
         "n": int(label.shape[0]),
     }
 

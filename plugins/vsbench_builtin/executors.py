@@ -142,9 +142,10 @@ class RayExecutor(Executor):
         if started_here:
             on_sigterm = signal.getsignal(signal.SIGTERM)
             ray.init(address=self.address, include_dashboard=False, log_to_driver=False)
-            # ray.init makes SIGTERM exit at once (status 15); keep a handler that the caller
-            # installed (the command line's stops the run and reports it in one line).
-            if callable(on_sigterm):
+            # ray.init makes SIGTERM exit at once (status 15); keep what the caller had (the
+            # command line's handler stops the run and reports it in one line; a library user
+            # keeps the default).
+            if on_sigterm is not None:
                 signal.signal(signal.SIGTERM, on_sigterm)
         pending: list[Any] = []
         try:

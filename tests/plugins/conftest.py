@@ -4,7 +4,6 @@ a method's recipe trains in seconds."""
 from __future__ import annotations
 
 import contextlib
-import os
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager
 from pathlib import Path
@@ -72,10 +71,8 @@ def register_tiny_backbone() -> Callable[..., AbstractContextManager[str]]:
 def home(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     """One private VSBENCH_HOME for the session (combined datasets go to its cache)."""
     folder = tmp_path_factory.mktemp("home")
-    previous = os.environ.get("VSBENCH_HOME")
-    os.environ["VSBENCH_HOME"] = str(folder)
-    yield folder
-    if previous is None:
-        os.environ.pop("VSBENCH_HOME", None)
-    else:
-        os.environ["VSBENCH_HOME"] = previous
+    # A session fixture cannot take the function-scoped monkeypatch; this one undoes the
+    # change when the session ends.
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("VSBENCH_HOME", str(folder))
+        yield folder

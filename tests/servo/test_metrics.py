@@ -85,3 +85,29 @@ def test_summary_bootstraps_the_mean_pe_and_the_convergence_rate_with_a_fixed_se
     assert 0.0 < rate < 1.0 and rate_low < rate < rate_high
     binomial_error = np.sqrt(rate * (1 - rate) / len(finals))
     assert rate_high - rate_low == pytest.approx(2 * 1.96 * binomial_error, rel=0.25)
+
+
+def test_summary_medians_of_an_even_count_are_the_mean_of_the_two_middle_values() -> None:
+    # Four converged episodes (docs/conventions.md): final PEs 4, 1, 3, 2 mm, inside from
+    # steps 1, 2, 3 and 5; two switch LSD → SSD, at steps 1 and 4. Every median is the mean
+    # of the two middle values, not the lower one.
+    finals = [0.004, 0.001, 0.003, 0.002]
+    steps = [1, 2, 3, 5]
+    modes = [
+        [MODE_LSD],
+        [MODE_LSD] * 2,
+        [MODE_LSD, MODE_SSD, MODE_SSD],
+        [MODE_LSD] * 4 + [MODE_SSD],
+    ]
+    episodes = []
+    for final, step, mode in zip(finals, steps, modes, strict=True):
+        episode = _episode([0.1] * step + [final], [0.001] * (step + 1), mode)
+        episode.finish(0.01, 0.0175)
+        episodes.append(episode)
+    summary = summarize(episodes)
+    assert [e.steps_to_converge for e in episodes] == steps
+    assert [e.switch_step for e in episodes] == [None, None, 1, 4]
+    assert summary["final_pe"]["median"] == pytest.approx(0.0025)
+    assert summary["median_steps_to_converge"] == 2.5
+    assert summary["median_switch_step"] == 2.5
+    assert summary["start_pe"]["median"] == pytest.approx(0.1)

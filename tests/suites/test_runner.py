@@ -5,13 +5,16 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 import pytorch_lightning as pl
+import torch
 
 from vsbench.errors import UsageError
+from vsbench.hardware import cpu_has_fast_bf16
 from vsbench.suites.results import read_result
 from vsbench.suites.runner import run_suite
 
@@ -86,17 +89,21 @@ def test_suite_runs_then_reuses_every_cell(env, tmp_path):
     assert constant.metrics["rl"].value == pytest.approx(rl, rel=1e-6)
     assert constant.metrics["rl"].n == len(test_labels) == 32  # the smoke profile's test set
     assert constant.metrics["params"].value == 0.0
-    # The median translation error over the 32 pairs: between the two middle values (torch's
-    # median takes the lower one, numpy's their mean).
+    # The median translation error over the 32 pairs: the mean of the two middle values
+    # (docs/conventions.md).
     distances = np.sort(np.linalg.norm(error[:, :3], axis=1))
-    assert distances[15] - 1e-6 <= constant.metrics["median_t"].value <= distances[16] + 1e-6
+    assert constant.metrics["median_t"].value == pytest.approx(
+        (distances[15] + distances[16]) / 2, rel=1e-9
+    )
     # The trained cell: a model's RL on the same test set, not the baseline's; one epoch of
     # the 64 smoke training pairs (the cell's params, not the profile's 4 + 1 epochs).
     assert trained.metrics["rl"].n == 32
     assert trained.metrics["rl"].value != pytest.approx(constant.metrics["rl"].value, rel=1e-3)
     assert trained.metrics["train_samples"].value == 64.0
     assert trained.metrics["params"].value > 1e7
-    assert trained.provenance["precision"] in {"bf16-mixed", "32-true"}
+    # "auto": bf16 autocast where training ran on a CPU with native bf16, fp32 elsewhere.
+    on_fast_bf16_cpu = cpu_has_fast_bf16() and not torch.cuda.is_available()
+    assert trained.provenance["precision"] == ("bf16-mixed" if on_fast_bf16_cpu else "32-true")
     assert trained.versions["vsbench"] and trained.hardware["cpu_count"]
     assert trained.config["profile"]["training"]["epochs"] == 4  # params override, not profile
     assert trained.config["cell"]["params"] == {"epochs": 1, "finetune_epochs": 0}
@@ -125,29 +132,53 @@ def test_failing_cell_is_recorded_and_the_rest_go_on(env, tmp_path):
     assert rerun.returncode == 1 and "1 ran, 1 cached" in rerun.stdout
 
 
+def wait_for(
+    happened: Callable[[], bool], what: str, process: subprocess.Popen, log: Path, timeout_s: float
+) -> None:
+    """Poll until ``happened()``; fail, with the run's stderr, where ``process`` ends first or
+    ``timeout_s`` pass."""
+    deadline = time.monotonic() + timeout_s
+    while not happened():
+        if process.poll() is not None:
+            pytest.fail(f"the run ended ({process.returncode}) before {what}:\n{log.read_text()}")
+        if time.monotonic() > deadline:
+            process.kill()
+            pytest.fail(f"no {what} within {timeout_s:.0f} s:\n{log.read_text()}")
+        time.sleep(0.1)
+
+
 def test_killed_run_keeps_finished_cells_and_resumes(env, tmp_path):
     text = TINY.replace("name: tiny", "name: killed").replace(
-        "epochs: 1, finetune_epochs: 0", "epochs: 30, finetune_epochs: 0"
+        "epochs: 1, finetune_epochs: 0", "epochs: 10, finetune_epochs: 0"
     )
     suite = write_suite(tmp_path, text, "killed")
-    folder = Path(env["VSBENCH_HOME"]) / "results" / "killed" / "smoke"
-    process = subprocess.Popen(
-        [sys.executable, "-m", "vsbench.cli", "suite", "run", str(suite), "--profile", "smoke"],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
+    home = Path(env["VSBENCH_HOME"])
+    folder = home / "results" / "killed" / "smoke"
+    # A training writes best.json after its first epoch; earlier tests' runs left theirs.
+    earlier_checkpoints = set(home.glob("cells/*/run/best.json"))
+    log = tmp_path / "stderr.txt"
+    with open(log, "w") as stderr:
+        process = subprocess.Popen(
+            [sys.executable, "-m", "vsbench.cli", "suite", "run", str(suite), "--profile", "smoke"],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=stderr,
+        )
+    wait_for(lambda: (folder / "constant.json").exists(), "constant.json", process, log, 300)
+    wait_for(
+        lambda: bool(set(home.glob("cells/*/run/best.json")) - earlier_checkpoints),
+        "first epoch of the trained cell",
+        process,
+        log,
+        300,
     )
-    deadline = time.monotonic() + 120
-    while not (folder / "constant.json").exists() and time.monotonic() < deadline:
-        time.sleep(0.2)
-    time.sleep(2)  # well inside the long training of the second cell
-    os.kill(process.pid, signal.SIGKILL)
+    os.kill(process.pid, signal.SIGKILL)  # 9 of its 10 epochs still to go
     process.wait()
+    assert process.returncode == -signal.SIGKILL, "the run ended before it was killed"
     assert read_result(folder / "constant.json").status == "ok"
     assert not (folder / "ours_resnet18.json").exists()
     assert not list(folder.glob(".*.tmp"))
-    resumed = run_suite(str(suite).replace("killed.yaml", "killed.yaml"), "smoke")
+    resumed = run_suite(str(suite), "smoke")
     assert resumed.reused == ["constant"]
     assert [r.status for r in resumed.results] == ["ok", "ok"]
 

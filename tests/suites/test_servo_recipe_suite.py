@@ -63,6 +63,8 @@ def test_paper_row_trains_and_servos_as_the_paper_says(
     assert provenance["policy"]["calibrate_bias"] is False
     assert provenance["policy"]["symmetric"] is False
     trained = json.loads((tmp_path / "artifact" / "lsd" / "train.json").read_text())
+    # The fractions train() was given: with both 0 its batches hold no swapped or zero pair
+    # (test_training_batches_hold_swapped_and_zero_pairs_in_their_shares).
     assert trained["provenance"]["augmentation"] == {"swap_fraction": 0.0, "zero_fraction": 0.0}
     assert trained["schedule"]["loss"] == "eq1"
     run = json.loads((tmp_path / "servo-proximal.json").read_text())

@@ -164,16 +164,23 @@ def test_the_command_prints_both_lines(
 
 def test_the_constant_task_reports_its_rl_as_the_shuffled_rl(monkeypatch: pytest.MonkeyPatch):
     from vsbench.data import dataset
-    from vsbench.metrics import constant_predictor_metrics
     from vsbench.suites.tasks import run_constant
 
     sets = {"train": SyntheticPairs(50, SIZE, seed=1), "test": SyntheticPairs(30, SIZE, seed=2)}
     monkeypatch.setattr(dataset, "load_dataset", lambda path: sets[path])
     prepared = SimpleNamespace(datasets={"train": "train", "test": "test"})
-    metrics, _ = run_constant(prepared, lambda stage: None)
+    metrics, provenance = run_constant(prepared, lambda stage: None)
     rl = metrics["rl"]
+    # By hand: the float32 training mean label against every test label, RL =
+    # (MSE(t) + 0.2·MSE(θu)) / 1.2; the medians of 30 errors are the mean of the middle two.
     mean = sets["train"].labels.astype(np.float64).mean(0)
-    assert rl.value == constant_predictor_metrics(mean, sets["test"].labels)["rl"]
+    assert provenance["label_mean"] == pytest.approx(mean.tolist(), rel=1e-12)
+    error = sets["test"].labels.astype(np.float64) - mean.astype(np.float32)
+    expected_rl = (np.mean(error[:, :3] ** 2) + 0.2 * np.mean(error[:, 3:] ** 2)) / 1.2
+    assert rl.value == pytest.approx(expected_rl, rel=1e-9)
+    distances = np.sort(np.linalg.norm(error[:, :3], axis=1))
+    assert metrics["median_t"].value == pytest.approx((distances[14] + distances[15]) / 2, rel=1e-9)
+    assert metrics["median_r"].value == 0.0  # SyntheticPairs do not rotate
     assert rl.ci_low < rl.value < rl.ci_high and rl.n == 30
     assert metrics["rl_shuffled"] == rl
 
@@ -181,7 +188,7 @@ def test_the_constant_task_reports_its_rl_as_the_shuffled_rl(monkeypatch: pytest
 def test_the_regression_task_puts_the_intervals_into_its_metrics(
     monkeypatch: pytest.MonkeyPatch, tmp_path: Path
 ):
-    from vsbench.suites import tasks
+    from vsbench.suites import regression_task, tasks
     from vsbench.training import train as training
 
     scores = EvalResult(
@@ -209,7 +216,7 @@ def test_the_regression_task_puts_the_intervals_into_its_metrics(
     )
     monkeypatch.setattr(training, "train", lambda *args, **kwargs: trained)
     monkeypatch.setattr(training, "evaluate", lambda run, data: scores)
-    monkeypatch.setattr(tasks, "training_pairs", lambda path, limit: [0] * 10)
+    monkeypatch.setattr(regression_task, "training_pairs", lambda path, limit: [0] * 10)
     cell = SimpleNamespace(
         encoder="ours_resnet18", seed=0, loss="mse", params_for=lambda profile: {}
     )

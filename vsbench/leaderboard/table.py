@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -84,12 +85,16 @@ class Leaderboard:
         return text
 
     def best_row(self, key: str) -> str | None:
-        """The cell with the best value of ``key`` among finished rows."""
-        scored = [
-            (row.values[key].value, row.cell)
-            for row in self.rows
-            if row.status == "ok" and row.values.get(key) and row.values[key].value is not None
-        ]
+        """The cell with the best value of ``key``. Only finite values of finished (``ok``)
+        rows compete: a NaN compares false with everything, so ``min`` / ``max`` would keep
+        one that comes first, and a failed row's leftover values are no result."""
+        scored = []
+        for row in self.rows:
+            measured = row.values.get(key)
+            if row.status != "ok" or measured is None or measured.value is None:
+                continue
+            if math.isfinite(measured.value):
+                scored.append((measured.value, row.cell))
         if not scored:
             return None
         pick = min if self.metrics[key].direction == "down" else max
@@ -168,7 +173,9 @@ def _without_home(value: Any, home: str) -> Any:
         return {key: _without_home(item, home) for key, item in value.items()}
     if isinstance(value, list):
         return [_without_home(item, home) for item in value]
-    if isinstance(value, str) and value.startswith(home):
+    # The home itself or a path below it; not a sibling that merely shares the prefix
+    # (``/data/vsbench-old`` beside ``/data/vsbench``).
+    if isinstance(value, str) and (value == home or value.startswith(home + os.sep)):
         return "$VSBENCH_HOME" + value[len(home) :]
     return value
 

@@ -120,13 +120,15 @@ class Episode:
 
 
 def _stats(values: list[float]) -> dict[str, float | None]:
+    from vsbench.metrics import median
+
     array = np.asarray(values, dtype=np.float64)
     if array.size == 0:
         return {"mean": None, "std": None, "median": None}
     return {
         "mean": float(array.mean()),
         "std": float(array.std()),
-        "median": float(np.median(array)),
+        "median": median(array),
     }
 
 
@@ -138,7 +140,7 @@ def summarize(episodes: list[Episode]) -> dict[str, Any]:
     ``final_pe_ci`` and ``convergence_rate_ci``: 95 % percentile-bootstrap intervals of the
     mean final PE and of the convergence rate over the episodes, seeded
     (``bootstrap_mean_ci``, seed 0), so the same episodes give the same interval."""
-    from vsbench.metrics import bootstrap_mean_ci
+    from vsbench.metrics import bootstrap_mean_ci, median
 
     n = len(episodes)
     converged = [e for e in episodes if e.converged]
@@ -159,8 +161,8 @@ def summarize(episodes: list[Episode]) -> dict[str, Any]:
         "blocked_rate": sum(e.blocked for e in episodes) / n if n else None,
         "closer_rate": sum(e.final_pe < e.start_pe for e in episodes) / n if n else None,
         "median_steps_to_converge": (
-            float(np.median([e.steps_to_converge for e in converged])) if converged else None
+            median([e.steps_to_converge for e in converged]) if converged else None
         ),
         "switch_rate": len(switched) / n if n else None,
-        "median_switch_step": float(np.median(switched)) if switched else None,
+        "median_switch_step": median(switched) if switched else None,
     }

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import sys
 from types import SimpleNamespace
 from typing import Any
@@ -27,6 +28,8 @@ NODE_THREADS = "8"
 def cluster() -> Any:
     """Two nodes of 2 CPUs and 1 declared GPU each (Ray schedules on declared GPUs alone)."""
     saved = os.environ.get("OMP_NUM_THREADS")
+    # ray.init installs a SIGTERM handler that exits the process: later tests need the default.
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)}
     os.environ["OMP_NUM_THREADS"] = NODE_THREADS  # the nodes' processes inherit it
     nodes = Cluster(initialize_head=True, head_node_args={"num_cpus": 2, "num_gpus": 1})
     try:
@@ -39,6 +42,8 @@ def cluster() -> Any:
     finally:
         ray.shutdown()
         nodes.shutdown()
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
         if saved is None:
             os.environ.pop("OMP_NUM_THREADS", None)
         else:

@@ -299,8 +299,11 @@ def test_learned_policies_calibrate_and_symmetrize_by_default(artifacts: dict[st
         assert described["calibrate_bias"] and described["symmetric"], name
 
 
-def test_recipes_train_with_swapped_and_zero_pairs(artifacts: dict[str, Path]) -> None:
-    # Without a recipe named, fit trains as the vsbench recipe says.
+def test_recipes_ask_training_for_swapped_and_zero_pairs(artifacts: dict[str, Path]) -> None:
+    # Without a recipe named, fit trains as the vsbench recipe says. train.json records the
+    # fractions train() was given; that its batches then hold swapped and zero pairs in those
+    # shares is test_training_batches_hold_swapped_and_zero_pairs_in_their_shares
+    # (tests/training/test_train.py).
     for name, networks in NETWORKS.items():
         for network in networks:
             train = json.loads((artifacts[name] / network / "train.json").read_text())
