@@ -435,7 +435,8 @@ def test_the_method_servos_in_closed_loop(artifact: Path) -> None:
 # --------------------------------------------------------------------------- suite and tests
 
 
-def test_the_example_suite_resolves(example: Path) -> None:
+def test_the_example_suite_resolves(example: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from vsbench import plugins
     from vsbench.api import get_profile
     from vsbench.suites.runner import check, find_suite
     from vsbench.suites.spec import load_spec
@@ -447,6 +448,9 @@ def test_the_example_suite_resolves(example: Path) -> None:
     servo = cells["blend_switch"]
     assert servo.task == "servo" and servo.params["method"] == "blend_switch"
     assert {"method", "scenarios", "data", "fit", "options", "servo"} == set(servo.params)
+    # As on a machine with the ImageNet weights the paper profile requires (checked too).
+    for entry in plugins.registries()["backbone"]:
+        monkeypatch.setattr(entry.obj, "find_local_weights", classmethod(lambda cls: Path("w")))
     for profile in ("smoke", "quick", "paper"):
         assert check(spec, get_profile(profile)) == []
 

@@ -170,6 +170,25 @@ def test_a_misspelt_hook_is_one_line_with_did_you_mean(add_plugin):
         "plugin 'typo' defines register_backbone, which is not a vsbench hook; "
         "did you mean register_backbones? " + HOOKS
     )
+    assert message.endswith("; skip the plugin with VSBENCH_DISABLE_PLUGINS=typo)")
+
+
+def test_doctor_reports_a_plugins_mistake_and_still_runs_its_other_checks(add_plugin):
+    from vsbench import doctor
+
+    class Widthless(Little):
+        feature_channels = None  # as if the author forgot it
+
+    @hookimpl
+    def register_backbones(register):
+        register("widthless", Widthless)
+
+    add_plugin(types.SimpleNamespace(register_backbones=register_backbones), "careless")
+    checks = {check.name: check for check in doctor.run_checks()}
+    assert checks["plugins"].status == "fail"
+    assert "does not define feature_channels" in checks["plugins"].detail
+    assert checks["plugins"].detail.endswith("VSBENCH_DISABLE_PLUGINS=careless)")
+    assert {"torch", "rendering", "opencv"} <= set(checks)
 
 
 def test_a_misspelt_hook_without_hookimpl_is_caught_too(add_plugin):

@@ -7,21 +7,45 @@ from vsbench.models.fusion import Fusion
 from vsbench.registry import EncoderView, Registry, check_kind
 
 
+def build(self, *args, **kwargs):
+    raise AssertionError("not built in these tests")
+
+
+def fit(self, data, out, **settings):
+    raise AssertionError("not fitted in these tests")
+
+
+def policy(self, artifact, **options):
+    raise AssertionError("no policy in these tests")
+
+
+# What each base class requires of a subclass (``required``), for classes made on the fly.
+COMPLETE = {
+    Backbone: {"stem_channels": 4, "feature_channels": 8, "build": build},
+    Fusion: {"build": build},
+    Method: {"fit": fit, "policy": policy},
+}
+
+
 class Alpha(Backbone):
     """First line of the docstring.
 
     More detail.
     """
 
+    stem_channels, feature_channels, build = 4, 8, build
+
 
 class Mid(Fusion):
     """A fusion."""
+
+    build = build
 
 
 def make(kind, base, *names):
     registry = Registry(kind, base)
     for name in names:
-        registry.register(name, type(name, (base,), {}), plugin="p")
+        registry.register(name, type(name, (base,), dict(COMPLETE[base])), plugin="p")
     return registry
 
 
@@ -112,6 +136,7 @@ class Named(Method):
     """A method that states its name."""
 
     name = "named"
+    fit, policy = fit, policy
 
 
 class Renamed(Named):
@@ -120,6 +145,8 @@ class Renamed(Named):
 
 class Nameless(Method):
     """A method that sets no name at all."""
+
+    fit, policy = fit, policy
 
 
 def test_a_method_registers_under_its_own_name():
@@ -145,3 +172,52 @@ def test_kinds_without_a_name_attribute_are_not_name_checked():
     registry = Registry("backbone", Backbone)
     registry.register("anything", Alpha, plugin="p")
     assert not hasattr(Alpha, "name")
+
+
+class NoPolicy(Method):
+    """A method that trains but cannot servo."""
+
+    name = "no_policy"
+    fit = fit
+
+
+class NoWidth(Backbone):
+    """A backbone that forgot its feature width."""
+
+    stem_channels, build = 4, build
+
+
+@pytest.mark.parametrize(
+    ("kind", "base", "cls", "missing", "required"),
+    [
+        ("method", Method, NoPolicy, "policy", "fit and policy"),
+        (
+            "backbone",
+            Backbone,
+            NoWidth,
+            "feature_channels",
+            "stem_channels and feature_channels",
+        ),
+    ],
+)
+def test_a_class_that_leaves_out_what_its_kind_requires_is_refused_in_one_line(
+    kind, base, cls, missing, required
+):
+    import inspect
+
+    name = cls.name if kind == "method" else "no_width"
+    with pytest.raises(PluginError) as error:
+        Registry(kind, base).register(name, cls, plugin="mnv3")
+    line = inspect.getsourcelines(cls)[1]
+    assert str(error.value) == (
+        f"plugin 'mnv3' registered {kind} '{name}' as {cls.__qualname__} ({__file__}:{line}), "
+        f"which does not define {missing}: a {base.__qualname__} must define {required} "
+        "(skip the plugin with VSBENCH_DISABLE_PLUGINS=mnv3)"
+    )
+
+
+def test_a_method_that_inherits_fit_from_a_complete_method_is_accepted():
+    class Variant(Named):
+        name = "variant"
+
+    Registry("method", Method).register("variant", Variant, plugin="p")

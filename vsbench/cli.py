@@ -21,6 +21,7 @@ COMMAND_GROUPS = (
     "models",
     "weights",
     "training",
+    "fit",
     "transfer",
     "servo",
     "suites",

@@ -73,6 +73,7 @@ ORCHESTRATING: frozenset[str] = frozenset(
         "vsbench.commands.cache",
         "vsbench.commands.data",
         "vsbench.commands.doctor",
+        "vsbench.commands.fit",
         "vsbench.commands.leaderboard",
         "vsbench.commands.models",
         "vsbench.commands.plugins",

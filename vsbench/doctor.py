@@ -180,12 +180,28 @@ def check_weights() -> list[Check]:
     return checks
 
 
+def check_plugins() -> Check:
+    """Whether every plugin loads and registers; a plugin's mistake is this check's failure,
+    not the end of the others."""
+    from vsbench import plugins
+    from vsbench.errors import VsbenchError
+
+    try:
+        found = plugins.registries()
+    except VsbenchError as exc:
+        return Check("plugins", "fail", str(exc))
+    names = sorted(found.plugins)
+    return Check("plugins", "ok", f"{len(names)} loaded: {', '.join(names)}")
+
+
 def run_checks() -> list[Check]:
     """Every check, in the order they are printed."""
+    plugins = check_plugins()
     return [
         *check_torch(),
         check_rendering(),
         check_robosuite(),
         check_opencv(),
-        *check_weights(),
+        plugins,
+        *(check_weights() if plugins.status == "ok" else []),
     ]

@@ -92,6 +92,8 @@ class Method:
 
     name = ""
     datasets: tuple[str, ...] = ()
+    # What a subclass must define: a method that leaves one out is refused when it registers.
+    required: ClassVar[tuple[str, ...]] = ("fit", "policy")
     # Named bundles of fit settings and policy options (``vsbench.recipes``); every method has
     # ``vsbench`` (its defaults) and ``paper`` (as the paper describes it). This default:
     # both empty, for a method with nothing to choose.
@@ -144,7 +146,10 @@ class Method:
         """The ``method.json`` of an artifact folder written by this method, else a one-line
         UsageError naming what is wrong."""
         if artifact is None:
-            raise UsageError(f"method {self.name} needs --checkpoint (a folder its fit wrote)")
+            raise UsageError(
+                f"method {self.name} needs --checkpoint (a folder its fit wrote); make one "
+                f"with: vsbench fit --method {self.name} --out DIR"
+            )
         artifact = Path(artifact)
         path = artifact / ARTIFACT_FILE
         if not path.is_file():

@@ -208,12 +208,14 @@ def check_hook_functions(plugin: object, name: str) -> None:
                 hint = f"; did you mean {close}?" if close else ""
                 raise PluginError(
                     f"plugin '{name}' defines {attribute}, which is not a vsbench hook{hint} "
-                    f"(hooks: {', '.join(hooks)})"
+                    f"(hooks: {', '.join(hooks)}; skip the plugin with "
+                    f"VSBENCH_DISABLE_PLUGINS={name})"
                 )
         elif not marked:
             raise PluginError(
                 f"plugin '{name}': {attribute} lacks the @hookimpl decorator, so it would never "
-                "be called (add `from vsbench.api import hookimpl` and put @hookimpl above it)"
+                "be called (add `from vsbench.api import hookimpl` and put @hookimpl above it, "
+                f"or skip the plugin with VSBENCH_DISABLE_PLUGINS={name})"
             )
 
 

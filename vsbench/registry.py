@@ -36,6 +36,32 @@ class Entry(Generic[T]):
         return first_doc_line(self.obj)
 
 
+def missing_parts(cls: type, base: type) -> list[str]:
+    """What ``cls`` leaves out of ``base.required``: an attribute it lacks or a method it
+    inherits from ``base`` unchanged."""
+    missing = []
+    for name in getattr(base, "required", ()):
+        value = getattr(cls, name, None)
+        if value is None or (name in vars(base) and value is vars(base)[name]):
+            missing.append(name)
+    return missing
+
+
+def in_words(names: tuple[str, ...]) -> str:
+    """``a``, ``a and b``, ``a, b and c``."""
+    return " and ".join([", ".join(names[:-1]), names[-1]]) if len(names) > 1 else names[0]
+
+
+def where_defined(cls: type) -> str:
+    """`` (file:line)`` of a class's source, or nothing where it has none."""
+    try:
+        file = inspect.getsourcefile(cls)
+        line = inspect.getsourcelines(cls)[1]
+    except (OSError, TypeError):
+        return ""
+    return f" ({file}:{line})" if file else ""
+
+
 def unknown_name_error(kind: str, name: str, known: list[str]) -> UnknownNameError:
     """The one-line error for a name that is not registered, with the closest names."""
     close = difflib.get_close_matches(name, known, n=3, cutoff=0.5)
@@ -74,6 +100,14 @@ class Registry(Generic[T]):
                 f"plugin '{plugin}' registered {self.kind} '{name}' as {obj.__qualname__}, whose "
                 f"name is {getattr(obj, 'name', None)!r} (set in {owner}); add "
                 f"name = {name!r} to class {obj.__qualname__}"
+            )
+        missing = missing_parts(obj, self.base)
+        if missing:
+            raise PluginError(
+                f"plugin '{plugin}' registered {self.kind} '{name}' as {obj.__qualname__}"
+                f"{where_defined(obj)}, which does not define {' or '.join(missing)}: a "
+                f"{self.base.__qualname__} must define {in_words(self.base.required)} (skip "
+                f"the plugin with VSBENCH_DISABLE_PLUGINS={plugin})"
             )
         if name in self._entries:
             other = self._entries[name].plugin

@@ -29,13 +29,16 @@ def scenario_from(text: str, overrides: list[str] | None) -> Any:
     return (name, base)
 
 
-def parse_options(pairs: list[str] | None) -> dict[str, Any]:
-    """``KEY=VALUE`` method options; a VALUE that reads as JSON (numbers, true) is decoded."""
+def parse_options(
+    pairs: list[str] | None, flag: str = "--option", example: str = "noise_t=0.01"
+) -> dict[str, Any]:
+    """``KEY=VALUE`` pairs (method options, fit settings); a VALUE that reads as JSON
+    (numbers, true) is decoded."""
     options: dict[str, Any] = {}
     for pair in pairs or []:
         key, sep, value = pair.partition("=")
         if not sep or not key.strip():
-            raise UsageError(f"--option '{pair}': write KEY=VALUE, e.g. noise_t=0.01")
+            raise UsageError(f"{flag} '{pair}': write KEY=VALUE, e.g. {example}")
         try:
             options[key.strip()] = json.loads(value)
         except json.JSONDecodeError:

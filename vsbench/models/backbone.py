@@ -45,6 +45,8 @@ class Backbone:
 
     stem_channels: ClassVar[int]
     feature_channels: ClassVar[int]
+    # What a subclass must define: a backbone that leaves one out is refused when it registers.
+    required: ClassVar[tuple[str, ...]] = ("stem_channels", "feature_channels")
     mean: ClassVar[tuple[float, float, float]] = IMAGENET_MEAN
     std: ClassVar[tuple[float, float, float]] = IMAGENET_STD
     # Where pretrained weights come from: "timm:resnet18.a1_in1k" (a timm pretrained tag),

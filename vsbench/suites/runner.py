@@ -93,6 +93,8 @@ def check(spec: SuiteSpec, profile: Profile) -> list[str]:
         problems += [f"dataset {name}: {p}" for p in datasets.check(dataset, profile)]
     for cell in spec.all_cells():
         problems += [f"cell {cell.id}: {p}" for p in tasks.check(cell)]
+    if not problems:
+        problems += tasks.missing_weights(spec.all_cells(), profile)
     return problems
 
 

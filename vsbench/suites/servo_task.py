@@ -149,6 +149,18 @@ def check_servo(cell: CellSpec) -> list[str]:
     return []
 
 
+def servo_encoder(cell: CellSpec, profile: Any) -> str | None:
+    """The encoder a servo cell's method trains (None for a method that trains none)."""
+    from vsbench import plugins
+    from vsbench.suites.keys import fit_encoder
+
+    params = _params(cell, profile.name)
+    method = plugins.get("method", params["method"]).obj
+    if not method.datasets:
+        return None
+    return cell.encoder or fit_encoder(method, cell, params)
+
+
 def _training_data(prepared: PreparedCell, method: Any, params: dict[str, Any]) -> dict[str, Path]:
     from vsbench.suites import datasets
     from vsbench.suites.spec import SuiteDataset

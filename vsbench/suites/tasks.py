@@ -14,6 +14,7 @@ from vsbench.errors import UsageError
 from vsbench.suites.results import MetricValue
 
 if TYPE_CHECKING:
+    from vsbench.profiles import Profile
     from vsbench.suites.runner import PreparedCell
     from vsbench.suites.spec import CellSpec
 
@@ -50,7 +51,7 @@ TASKS: dict[str, Callable[[PreparedCell, Stage], Outcome]] = {
 
 
 def check(cell: CellSpec) -> list[str]:
-    """Every problem with the names a cell uses."""
+    """Every problem with the names and settings a cell uses, without running anything."""
     from vsbench import plugins
     from vsbench.losses import LOSSES
 
@@ -69,6 +70,9 @@ def check(cell: CellSpec) -> list[str]:
                 problems.append(str(exc))
         if cell.loss not in LOSSES:
             problems.append(f"unknown loss '{cell.loss}' (allowed: {', '.join(LOSSES)})")
+        for name in [None, *cell.profile_params]:
+            params = cell.params if name is None else cell.params_for(name)
+            problems += regression_param_problems(params)
     if cell.recipe is not None and cell.task != "servo":
         problems.append(
             f"recipe: only a servo cell's method has recipes (task {cell.task} uses the cell's "
@@ -78,6 +82,90 @@ def check(cell: CellSpec) -> list[str]:
         from vsbench.suites.servo_task import check_servo
 
         problems += check_servo(cell)
+    return problems
+
+
+def trained_encoder(cell: CellSpec, profile: Profile) -> str | None:
+    """The encoder a (checked) cell trains from ImageNet weights under ``profile``, or None
+    (it trains none, or its settings start it otherwise)."""
+    params = cell.params_for(profile.name)
+    settings = params.get("fit", {}) if cell.task == "servo" else params
+    if settings.get("pretrained", True) is not True or settings.get("allow_random_init"):
+        return None
+    if cell.task == "regression":
+        return cell.encoder
+    if cell.task == "servo":
+        from vsbench.suites.servo_task import servo_encoder
+
+        return servo_encoder(cell, profile)
+    return None
+
+
+# A regression cell's own params beside train()'s keyword arguments.
+REGRESSION_PARAMS = ("train_pairs",)
+# train()'s arguments that the regression task sets itself.
+SET_BY_THE_TASK = ("schedule", "val_data", "seed", "loss", "progress")
+
+
+def regression_param_problems(params: dict[str, Any]) -> list[str]:
+    """The params a regression cell may not pass on to ``train`` (a misspelt setting)."""
+    import inspect
+
+    from vsbench.errors import did_you_mean
+    from vsbench.profiles import TrainingSchedule
+    from vsbench.training.train import train
+
+    keywords = [
+        p.name
+        for p in inspect.signature(train).parameters.values()
+        if p.kind is p.KEYWORD_ONLY and p.name not in SET_BY_THE_TASK
+    ]
+    allowed = sorted(
+        {*keywords, *TrainingSchedule.__dataclass_fields__, *REGRESSION_PARAMS}
+        - set(SET_BY_THE_TASK)
+    )
+    return [
+        f"unknown regression param '{name}'{did_you_mean(name, allowed)} "
+        f"(allowed: {', '.join(allowed)})"
+        for name in params
+        if name not in allowed
+    ]
+
+
+def missing_weights(cells: list[CellSpec], profile: Profile) -> list[str]:
+    """Where ``profile`` trains from ImageNet weights and allows no random init: one problem
+    per backbone without local weights, naming the cells that need them (else the run would
+    stop at its first training, after rendering every dataset)."""
+    from vsbench import plugins
+    from vsbench.models.backbone import parse_weights_source
+
+    schedule = profile.training
+    if not schedule.pretrained or schedule.allow_random_init:
+        return []
+    needing: dict[str, list[str]] = {}
+    for cell in cells:
+        encoder = trained_encoder(cell, profile)
+        if encoder is None:
+            continue
+        backbone = plugins.get("encoder", encoder).backbone
+        if backbone.obj.find_local_weights() is None:
+            needing.setdefault(backbone.name, []).append(cell.id)
+    if not needing:
+        return []
+    listed = ", ".join(f"{name} (cells {', '.join(ids)})" for name, ids in needing.items())
+    fetchable = [
+        name
+        for name in needing
+        if parse_weights_source(plugins.get("backbone", name).obj.weights_source) is not None
+    ]
+    how = f"fetch them first with: vsbench weights fetch {' '.join(fetchable)}" if fetchable else ""
+    others = [name for name in needing if name not in fetchable]
+    if others:
+        how += f"{'; ' if how else ''}pass a weights file for {', '.join(others)} (no source)"
+    problems = [
+        f"profile {profile.name} trains from ImageNet weights and allows no random init, but "
+        f"there are no local weights for backbone {listed}; {how}"
+    ]
     return problems
 
 
