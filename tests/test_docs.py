@@ -212,6 +212,41 @@ def test_every_python_block_imports_only_the_public_api(guide: str) -> None:
     )
 
 
+SHELL_PYTHON = re.compile(r"""python3? -c (?:"([^"]*)"|'([^']*)')""")
+
+
+def python_of(block: Block) -> list[str]:
+    """The Python a block runs: a python block's code, and each ``python -c "..."`` of a shell
+    block (its continued lines joined)."""
+    if block.language == "python":
+        return [block.code]
+    if block.language in ("bash", "sh", "console", ""):
+        joined = block.code.replace("\\\n", "")
+        return [double or single for double, single in SHELL_PYTHON.findall(joined)]
+    return []
+
+
+def test_no_docs_page_imports_more_than_the_public_api() -> None:
+    offending = []
+    pages = sorted((ROOT / "docs").glob("*.md"))
+    assert len(pages) >= 10
+    for page in pages:
+        for block in fenced_blocks(page.read_text()):
+            for code in python_of(block):
+                try:
+                    offending += [
+                        f"{page.name} block at line {block.line}: {p}" for p in not_public(code)
+                    ]
+                except SyntaxError:
+                    continue  # an excerpt, not a program
+    assert not offending, "\n".join(offending)
+
+
+def test_python_in_a_shell_block_is_found() -> None:
+    block = Block(None, "bash", 'python -c "from vsbench.servo.runner import x; \\\nprint(x)"\n', 1)
+    assert python_of(block) == ["from vsbench.servo.runner import x; print(x)"]
+
+
 def test_the_import_scan_finds_internal_modules() -> None:
     code = (
         "from vsbench.api import Method\nimport vsbench.plugins\nfrom vsbench import plugins\n"
