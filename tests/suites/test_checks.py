@@ -106,3 +106,49 @@ def test_weights_are_not_asked_for_where_the_profile_or_the_cell_does_without(
         )
         == []
     )  # quick allows random init
+
+
+MISSING = (
+    "  - {id: constant, task: constant}\n"
+    "  - {id: blend, task: servo, val: null, test: null, params: {method: mnv3_blend}}\n"
+)
+
+
+def stored_result(home: Path, cell: str, plugins: dict[str, str]) -> None:
+    """A result of ``cell`` as a run with those plugins installed left it."""
+    from vsbench.suites.results import CellResult, write_result
+
+    folder = home / "results" / "checked" / "smoke"
+    folder.mkdir(parents=True)
+    result = CellResult(
+        suite="checked",
+        suite_version=1,
+        cell=cell,
+        profile="smoke",
+        status="ok",
+        versions={"vsbench": "0.1.0", "plugins": {"builtin": "vsbench 0.1.0", **plugins}},
+    )
+    write_result(folder / f"{cell}.json", result)
+
+
+def test_a_cell_of_a_missing_plugin_names_it_and_stops_before_anything(home, tmp_path) -> None:
+    suite = write_suite(tmp_path, MISSING)
+    stored_result(home, "blend", {"mnv3": "vsbench-mnv3 0.1.0"})
+    with pytest.raises(UsageError) as raised:
+        run_suite(str(suite), "smoke", estimate=False)
+    message = str(raised.value)
+    assert "\n" not in message
+    assert message.startswith("cell blend: unknown method 'mnv3_blend'")
+    assert "computed with plugin mnv3 (vsbench-mnv3 0.1.0), not installed here" in message
+    assert "pip install vsbench-mnv3" in message and "--skip-missing" in message
+    assert not (home / "datasets").exists()
+
+
+def test_skip_missing_runs_the_other_cells_and_reports_the_skipped_ones(home, tmp_path) -> None:
+    suite = write_suite(tmp_path, MISSING)
+    outcome = run_suite(str(suite), "smoke", estimate=False, skip_missing=True)
+    assert [r.cell for r in outcome.results] == ["constant"]
+    assert outcome.results[0].status == "ok"
+    assert list(outcome.skipped) == ["blend"]
+    assert "unknown method 'mnv3_blend'" in outcome.skipped["blend"]
+    assert "install the plugin that provides it" in outcome.skipped["blend"]  # no stored result

@@ -34,6 +34,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         gpus_per_cell=args.gpus_per_cell,
         results_root=args.results,
         estimate=args.estimate,
+        skip_missing=args.skip_missing,
     )
     board = table.build(outcome.spec, outcome.profile.name, outcome.results)
     console = Console(width=max(Console().width, 140))
@@ -46,6 +47,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"publish with: vsbench leaderboard publish {outcome.spec.name} "
         f"--profile {outcome.profile.name}{results}"
     )
+    for cell_id, why in outcome.skipped.items():
+        print(f"skipped: {cell_id}: {why}", file=sys.stderr)
     for failed in outcome.failed:
         print(f"failed: {failed.cell}: {failed.error}", file=sys.stderr)
     return 1 if outcome.failed else 0
@@ -112,6 +115,12 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
         "--results",
         type=Path,
         help="results root; cells land in ROOT/<suite>/<profile> (default: the vsbench home)",
+    )
+    run.add_argument(
+        "--skip-missing",
+        action="store_true",
+        help="run the cells whose plugins are installed and report the others as skipped "
+        "(default: a cell that names a missing plugin stops the run before it starts)",
     )
     run.add_argument(
         "--no-estimate",

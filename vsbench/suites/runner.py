@@ -50,6 +50,8 @@ class SuiteOutcome:
     results_folder: Path
     results: list[CellResult] = field(default_factory=list)
     reused: list[str] = field(default_factory=list)
+    # Cell id -> why it was left out (--skip-missing: a plugin it needs is not installed).
+    skipped: dict[str, str] = field(default_factory=dict)
     wall_time_s: float = 0.0
 
     @property
@@ -96,6 +98,61 @@ def check(spec: SuiteSpec, profile: Profile) -> list[str]:
     if not problems:
         problems += tasks.missing_weights(spec.all_cells(), profile)
     return problems
+
+
+def unregistered_names(spec: SuiteSpec, cell: CellSpec) -> list[tuple[str, str]]:
+    """The (kind, name) pairs a cell names that no installed plugin registers: its encoder,
+    its method, the scenes of its data."""
+    found = plugins.registries()
+    named = [("encoder", cell.encoder)] if cell.encoder else []
+    method = cell.params.get("method") if cell.task == "servo" else None
+    if isinstance(method, str):
+        named.append(("method", method))
+    named += [
+        ("scene", spec.datasets[getattr(cell, r)].scene)
+        for r in ("train", "val", "test")
+        if getattr(cell, r) in spec.datasets
+    ]
+    return [(kind, name) for kind, name in named if name not in found[kind]]
+
+
+def missing_plugin_problem(
+    spec: SuiteSpec, profile: Profile, cell: CellSpec, results_root: Path
+) -> str:
+    """Why a cell cannot run here: the names no plugin registers, and the plugins its stored
+    result was computed with that are not installed now, with how to install them."""
+    from vsbench.registry import unknown_name_error
+
+    found = plugins.registries()
+    missing = unregistered_names(spec, cell)
+    names = "; ".join(
+        str(unknown_name_error(kind, name, found[kind].names())).split(" (list them")[0]
+        for kind, name in missing
+    )
+    stored = results_folder(results_root, spec.name, profile.name) / f"{cell.id}.json"
+    recorded: dict[str, str] = {}
+    if stored.is_file():
+        try:
+            recorded = dict(read_result(stored).versions.get("plugins", {}))
+        except UsageError:
+            recorded = {}
+    absent = {name: dist for name, dist in recorded.items() if name not in found.plugins}
+    if absent:
+        listed = ", ".join(f"plugin {name} ({dist})" for name, dist in absent.items())
+        dists = " ".join(d.split()[0] for d in absent.values() if d != "in process")
+        install = f"pip install {dists}" if dists else "install it"
+        where = f"; its stored result was computed with {listed}, not installed here: {install}"
+    else:
+        where = "; install the plugin that provides it"
+    return f"{names}{where}"
+
+
+def without_cells(spec: SuiteSpec, skipped: set[str]) -> SuiteSpec:
+    """``spec`` with the cells ``skipped`` left out (a matrix becomes its listed cells)."""
+    from vsbench.suites.spec import SuiteSpec as Spec
+
+    kept = [cell.model_dump() for cell in spec.all_cells() if cell.id not in skipped]
+    return Spec.model_validate({**spec.model_dump(), "cells": kept, "matrix": None})
 
 
 def cell_identities(spec: SuiteSpec, profile: Profile) -> dict[str, dict[str, Any]]:
@@ -202,12 +259,18 @@ def run_suite(
     results_root: Path | None = None,
     display: Any = None,
     estimate: bool = True,
+    skip_missing: bool = False,
 ) -> SuiteOutcome:
     """Run a suite; finished cells are reused from the cache and a killed run resumes.
 
     ``estimate``: before the first cell, time a few training batches per encoder design and a
     few renders on this machine, print the whole run's estimated wall time (one line), and
     let the display's ETA follow it (``vsbench.suites.estimate``).
+
+    A cell that names an encoder, method or scene no installed plugin registers stops the
+    run before anything runs, naming the plugins its stored result was computed with;
+    ``skip_missing`` runs the other cells instead (``SuiteOutcome.skipped`` says why each was
+    left out).
 
     A SIGINT or SIGTERM (inside ``vsbench.interrupts.raise_on_signals``, as on the command
     line) raises ``Interrupted`` naming the cells it stopped; they have no result, so the next
@@ -221,18 +284,34 @@ def run_suite(
     spec = load_spec(find_suite(target))
     profile = get_profile(profile_name)
     executor_entry = plugins.get("executor", executor_name)
+    home = cache.home()
+    root = results_root if results_root is not None else home / "results"
+    missing = {
+        cell.id: missing_plugin_problem(spec, profile, cell, root)
+        for cell in spec.all_cells()
+        if unregistered_names(spec, cell)
+    }
+    if missing and not skip_missing:
+        raise UsageError(
+            "; ".join(f"cell {cell_id}: {why}" for cell_id, why in missing.items())
+            + ", or run the other cells with --skip-missing (the installed plugins: "
+            "vsbench plugins list)"
+        )
+    full_spec = spec
+    if missing:
+        spec = without_cells(spec, set(missing))
     problems = check(spec, profile)
     if problems:
         raise UsageError("; ".join(problems))
     identities = cell_identities(spec, profile)
-    home = cache.ensure_writable(cache.home(), "vsbench home")
-    root = results_root if results_root is not None else home / "results"
+    cache.ensure_writable(home, "vsbench home")
     folder = cache.ensure_writable(results_folder(root, spec.name, profile.name), "results")
-    write_json_atomic(folder / "suite.json", spec.model_dump(mode="json"))
+    # The whole spec, skipped cells included: what ``vsbench cache`` reads the suite from.
+    write_json_atomic(folder / "suite.json", full_spec.model_dump(mode="json"))
 
     jobs_at_once = jobs if executor_name == "local" else 1
     display = display or Display(spec.name, profile.name, len(spec.all_cells()), jobs=jobs_at_once)
-    outcome = SuiteOutcome(spec, profile, folder)
+    outcome = SuiteOutcome(spec, profile, folder, skipped=missing)
     running: dict[str, str] = {}  # what runs now, for the message of an interrupt
 
     def report(cell_id: str, stage: str | TrainProgress) -> None:
