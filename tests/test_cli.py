@@ -2,6 +2,7 @@ import json
 import subprocess
 import sys
 import types
+from pathlib import Path
 
 import pytest
 
@@ -97,3 +98,44 @@ def test_doctor_reports_a_working_offscreen_renderer():
     assert checks["torch"]["status"] == "ok"
     assert checks["robosuite"]["status"] in {"ok", "warn"}
     assert done.returncode == 0
+
+
+def test_a_plugins_exception_is_one_line_naming_the_plugin_and_its_code(add_plugin, capsys):
+    import inspect
+
+    from vsbench.api import Method
+
+    class Raiser(Method):
+        name = "raiser"
+
+        def fit(self, data, out, **settings):
+            raise AssertionError("not fitted here")
+
+        def policy(self, artifact, **options):
+            raise ValueError("a policy with the wrong input size\nsecond line")
+
+    @hookimpl
+    def register_methods(register):
+        register("raiser", Raiser)
+
+    add_plugin(types.SimpleNamespace(register_methods=register_methods), "careless")
+    code = main(["servo", "--method", "raiser", "--episodes", "1", "--steps", "1"])
+    err = capsys.readouterr().err
+    source, first = inspect.getsourcelines(Raiser.policy)
+    raising = first + len(source) - 1  # the raise is the policy's last line
+    assert code == 1
+    assert err == (
+        "vsbench: error: plugin 'careless' raised ValueError: a policy with the wrong input "
+        f"size ({Path(__file__).resolve()}:{raising}; VSBENCH_TRACEBACK=1 shows the traceback)\n"
+    )
+
+
+def test_an_exception_of_vsbench_itself_keeps_its_traceback(monkeypatch) -> None:
+    from vsbench.commands import plugins as plugin_commands
+
+    def broken(args):
+        raise RuntimeError("a bug in vsbench")
+
+    monkeypatch.setattr(plugin_commands, "cmd_plugins_list", broken)
+    with pytest.raises(RuntimeError, match="a bug in vsbench"):
+        main(["plugins", "list"])

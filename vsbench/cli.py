@@ -73,6 +73,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         # Python from complaining again when it flushes stdout at exit.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except Exception as exc:
+        # A plugin's mistake is one line naming the plugin and where its code raised; a
+        # failure in vsbench itself keeps its traceback (a bug to report).
+        from vsbench.plugins import raising_plugin_frame
+
+        where = None if os.environ.get("VSBENCH_TRACEBACK") else raising_plugin_frame(exc)
+        if where is None:
+            raise
+        plugin, file, line = where
+        message = str(exc).splitlines()[0] if str(exc) else ""
+        print(
+            f"vsbench: error: plugin '{plugin}' raised {type(exc).__name__}: {message} "
+            f"({file}:{line}; VSBENCH_TRACEBACK=1 shows the traceback)",
+            file=sys.stderr,
+        )
+        return 1
 
 
 if __name__ == "__main__":

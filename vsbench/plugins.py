@@ -266,3 +266,49 @@ def registries() -> Registries:
 def get(kind: str, name: str) -> Any:
     """The entry of ``kind`` called ``name`` (``kind`` is singular: backbone, encoder, ...)."""
     return registries()[kind].get(name)
+
+
+def plugin_files() -> dict[Path, str]:
+    """Source file -> plugin, for the modules every registered class is defined in, and every
+    file of a plugin that is a package; empty where the plugins cannot be loaded."""
+    import sys
+
+    from vsbench.errors import VsbenchError
+
+    try:
+        found = registries()
+    except VsbenchError:
+        return {}
+    files: dict[Path, str] = {}
+    for kind in KINDS:
+        for entry in found[kind]:
+            module = sys.modules.get(getattr(entry.obj, "__module__", ""))
+            # The module's file, and those of the class's own functions (a class made where
+            # its module is not importable by name still has them).
+            candidates = [getattr(module, "__file__", None)] + [
+                value.__code__.co_filename
+                for value in vars(entry.obj).values()
+                if inspect.isfunction(value)
+            ]
+            for file in filter(None, candidates):
+                files[Path(file).resolve()] = entry.plugin
+    for name, plugin in host().manager.list_name_plugin():
+        file = getattr(plugin, "__file__", None)
+        if file and Path(file).name == "__init__.py":
+            for path in Path(file).resolve().parent.rglob("*.py"):
+                files.setdefault(path, name)
+    return files
+
+
+def raising_plugin_frame(exc: BaseException) -> tuple[str, str, int] | None:
+    """(plugin, file, line) of the innermost frame of a plugin's code in ``exc``'s traceback,
+    or None where no plugin code raised it."""
+    files = plugin_files()
+    found = None
+    tb = exc.__traceback__
+    while tb is not None:
+        path = Path(tb.tb_frame.f_code.co_filename).resolve()
+        if path in files:
+            found = (files[path], str(path), tb.tb_lineno)
+        tb = tb.tb_next
+    return found
