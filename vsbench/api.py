@@ -120,6 +120,11 @@ _LAZY: dict[str, str] = {
     "start_offsets": "vsbench.servo.runner",
     "photometric_error": "vsbench.servo.metrics",
     "pose_metrics": "vsbench.metrics",
+    # the network policy: trained networks on the optimized inference path
+    "Network": "vsbench.network_policy",
+    "NetworkPolicy": "vsbench.network_policy",
+    "load_networks": "vsbench.network_policy",
+    "fast_precision": "vsbench.network_policy",
     # suite results
     "MetricValue": "vsbench.suites.results",
 }

@@ -31,6 +31,7 @@ COMPUTING: frozenset[str] = frozenset(
         "vsbench.models.fusion",
         "vsbench.models.head",
         "vsbench.models.modules",
+        "vsbench.network_policy",
         "vsbench.offsets",
         "vsbench.recipes",
         "vsbench.rendering",

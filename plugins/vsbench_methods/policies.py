@@ -7,11 +7,18 @@ from typing import Any
 
 import numpy as np
 
-from vsbench.api import MODE_LSD, MODE_SSD, NO_MODE, Estimate, Observation
-from vsbench_methods.networks import CnnPolicy, Network
+from vsbench.api import (
+    MODE_LSD,
+    MODE_SSD,
+    NO_MODE,
+    Estimate,
+    Network,
+    NetworkPolicy,
+    Observation,
+)
 
 
-class SinglePolicy(CnnPolicy):
+class SinglePolicy(NetworkPolicy):
     """One pose network in charge throughout (lsd_only, comb); no modes."""
 
     def estimate(self, observation: Observation) -> Estimate:
@@ -20,7 +27,7 @@ class SinglePolicy(CnnPolicy):
         return Estimate(self.pose(name, observation, rows), np.full(len(rows), NO_MODE))
 
 
-class SwitchPolicy(CnnPolicy):
+class SwitchPolicy(NetworkPolicy):
     """Networks ``lsd`` and ``ssd``; ``decide(observation)`` says per active episode whether
     the SSD one is in charge. With ``latch`` an episode that switched to SSD stays there."""
 
@@ -57,7 +64,7 @@ class SwitchPolicy(CnnPolicy):
         return Estimate(pose, np.where(use_ssd, MODE_SSD, MODE_LSD))
 
 
-class ImplicitPolicy(CnnPolicy):
+class ImplicitPolicy(NetworkPolicy):
     """One network ``joint`` with a pose head and a domain head: the pose head acts, the
     domain head's answer is only reported as the mode."""
 

@@ -62,7 +62,7 @@ class SingleNetworkMethod(Method):
         ``precision``: ``32-true``, ``bf16-mixed`` or ``auto`` (bf16 where the CPU has a native
         bf16 path, else fp32); ``fast``: the optimized inference path (reference encoded once
         an episode, both orders in one batch, bf16 weights); False runs full forwards."""
-        from vsbench_methods.networks import load_networks
+        from vsbench.api import load_networks
         from vsbench_methods.policies import SinglePolicy
 
         self.read_artifact(artifact)

@@ -25,7 +25,7 @@ from vsbench_methods.pose_training import (
 if TYPE_CHECKING:
     import numpy as np
 
-    from vsbench_methods.networks import CnnPolicy
+    from vsbench.api import NetworkPolicy
 
 
 def calibrate_threshold(lsd: Path, ssd: Path, max_pairs: int = 4000) -> dict[str, float]:
@@ -105,8 +105,8 @@ class VanillaSwitch(Method):
         symmetric: bool = True,
         precision: str = "auto",
         fast: bool = True,
-    ) -> CnnPolicy:
-        from vsbench_methods.networks import load_networks
+    ) -> NetworkPolicy:
+        from vsbench.api import load_networks
         from vsbench_methods.policies import SwitchPolicy
 
         contents = self.read_artifact(artifact)
@@ -192,8 +192,8 @@ class CnnSwitch(Method):
         symmetric: bool = True,
         precision: str = "auto",
         fast: bool = True,
-    ) -> CnnPolicy:
-        from vsbench_methods.networks import load_networks
+    ) -> NetworkPolicy:
+        from vsbench.api import load_networks
         from vsbench_methods.policies import SwitchPolicy
 
         self.read_artifact(artifact)
@@ -266,8 +266,8 @@ class ImplicitSwitch(Method):
         symmetric: bool = True,
         precision: str = "auto",
         fast: bool = True,
-    ) -> CnnPolicy:
-        from vsbench_methods.networks import load_networks
+    ) -> NetworkPolicy:
+        from vsbench.api import load_networks
         from vsbench_methods.policies import ImplicitPolicy
 
         self.read_artifact(artifact)

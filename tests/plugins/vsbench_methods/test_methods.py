@@ -173,7 +173,7 @@ def test_missing_training_data_is_named(tmp_path: Path, data: dict[str, Path]) -
 
 
 class FakeNetwork:
-    """A stand-in for ``vsbench_methods.networks.Network`` whose answers are known: every image
+    """A stand-in for ``vsbench.api.Network`` whose answers are known: every image
     is one grey level, and the pose answer on a pair is ``answers[(current, reference)]``.
     ``fast`` takes the optimized path's interface (both orders in one batch)."""
 

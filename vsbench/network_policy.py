@@ -1,4 +1,10 @@
-"""Run-time parts shared by the learned methods: a loaded network and the CNN policy base."""
+"""The network policy: trained networks run on the episodes' images along the optimized path.
+
+``Network`` is a trained model loaded from a run folder; ``NetworkPolicy`` turns one or more of
+them into pose estimates with the run-time corrections (bias calibration, the symmetric
+estimate). Every builtin learned method's policy is built on them, and a plugin's can be
+(``vsbench.api``): subclass ``NetworkPolicy`` and write ``estimate``.
+"""
 
 from __future__ import annotations
 
@@ -7,23 +13,18 @@ from typing import Any
 
 import numpy as np
 
-from vsbench.api import (
-    Estimate,
-    Observation,
-    Policy,
-    UsageError,
-    images_to_input,
-    inverse_label,
-    load_checkpoint,
-    notice,
-    resolve_precision,
-)
+from vsbench.errors import UsageError
+from vsbench.geometry import inverse_label
+from vsbench.methods import Estimate, Observation, Policy
+from vsbench.notices import notice
 
 
 def fast_precision(precision: str) -> str:
     """The precision the optimized path runs for ``precision``: ``auto`` is bf16 where the CPU
     has a native bf16 path (AMX / AVX-512 BF16), else fp32; ``bf16-mixed`` asked on a CPU
     without one falls back to fp32 with a one-line notice."""
+    from vsbench.training.precision import resolve_precision
+
     resolved = resolve_precision(precision, "cpu")
     if resolved == "bf16-mixed" and resolve_precision("auto", "cpu") != "bf16-mixed":
         notice(
@@ -49,6 +50,9 @@ class Network:
 
     def __init__(self, run: Path, precision: str = "32-true", fast: bool = False) -> None:
         import torch
+
+        from vsbench.models.checkpoint import load_checkpoint
+        from vsbench.training.precision import resolve_precision
 
         self.run = Path(run)
         if not (self.run / "best.json").is_file():
@@ -132,6 +136,8 @@ class Network:
 
         import torch
 
+        from vsbench.models.modules import images_to_input
+
         cast = (
             torch.autocast("cpu", dtype=torch.bfloat16)
             if self.precision == "bf16-mixed"
@@ -152,7 +158,7 @@ def load_networks(
     return {name: Network(Path(artifact) / name, precision, fast) for name in names}
 
 
-class CnnPolicy(Policy):
+class NetworkPolicy(Policy):
     """A policy over named networks, with two optional corrections of their pose estimates.
 
     ``calibrate_bias``: each network's prediction on the pair (I*, I*) of an episode (the goal
