@@ -72,6 +72,8 @@ _LAZY: dict[str, str] = {
     "library_output": "vsbench.quiet",
     "shared_training": "vsbench.training.shared",
     "shared_pose_training": "vsbench.training.shared",
+    "shared_joint_training": "vsbench.training.shared",
+    "JointRegression": "vsbench.training.joint",
     # meta-learning and freezing parts of a model
     "MAML": "vsbench.training.maml",
     "MetaTask": "vsbench.training.maml",

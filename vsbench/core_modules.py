@@ -48,6 +48,7 @@ COMPUTING: frozenset[str] = frozenset(
         "vsbench.suites.servo_task",
         "vsbench.training",
         "vsbench.training.data",
+        "vsbench.training.joint",
         "vsbench.training.maml",
         "vsbench.training.meta_module",
         "vsbench.training.module",

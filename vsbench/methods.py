@@ -115,6 +115,12 @@ class Method:
         reads one). ``profile`` is the run's profile: its ``training`` schedule is what to
         train with, and ``settings`` (a suite cell's ``params.fit``) override fields of that
         schedule or the method's own keyword arguments. ``seed`` seeds everything.
+
+        Train networks through ``vsbench.api.shared_pose_training`` and
+        ``shared_joint_training`` (a classifier head, alone or beside a pose head), so that
+        methods asking for the same training share one network and the cache keys it by the
+        code it runs; a custom Lightning module goes to ``train(..., make_module=...)`` and
+        must log ``val_rl`` (see ``vsbench.api.train``).
         """
         raise NotImplementedError(f"{type(self).__name__}.fit")
 

@@ -154,21 +154,21 @@ class CnnSwitch(Method):
     ) -> Path:
         """``classifier_epochs`` and ``classifier_pairs`` (``max_train_pairs``) apply to the
         classifier alone; ``ssd_epochs`` to the SSD regressor alone."""
-        from vsbench_methods.domain_classifier import train_joint
+        from vsbench.api import shared_joint_training
 
         self.require_data(data)
         out = Path(out)
         train_lsd_then_ssd(
             encoder, data, out, profile, seed, ssd_from_lsd, ssd_epochs, with_recipe(settings)
         )
-        train_joint(
+        shared_joint_training(
             encoder,
             combined(data["lsd"], data["ssd"]),
             out / "classifier",
+            profile,
+            seed + 2,
             with_pose=False,
             classifier_weight=classifier_weight,
-            profile=profile,
-            seed=seed + 2,
             **with_recipe(
                 without_none(
                     {
@@ -242,18 +242,18 @@ class ImplicitSwitch(Method):
         classifier_weight: float = 0.1,
         **settings: Any,
     ) -> Path:
-        from vsbench_methods.domain_classifier import train_joint
+        from vsbench.api import shared_joint_training
 
         self.require_data(data)
         out = Path(out)
-        train_joint(
+        shared_joint_training(
             encoder,
             combined(data["lsd"], data["ssd"]),
             out / "joint",
+            profile,
+            seed,
             with_pose=True,
             classifier_weight=classifier_weight,
-            profile=profile,
-            seed=seed,
             **with_recipe(settings),
         )
         return self.write_artifact(out, {"encoder": encoder, "networks": ["joint"]})

@@ -63,3 +63,33 @@ def test_trainings_live_under_the_home(tmp_path: Path, home: Path) -> None:
     )
     assert networks_dir() == home / "networks"
     assert [p.name for p in (home / "networks").iterdir() if (p / "run" / "best.json").is_file()]
+
+
+def test_a_joint_training_through_the_api_is_trained_once_and_learns_its_heads(
+    tmp_path: Path, home: Path, datasets: dict[str, Path]
+) -> None:
+    import json
+
+    from vsbench.api import combine_datasets, get_profile, load_checkpoint, shared_joint_training
+
+    pairs = combine_datasets([datasets["lsd"], datasets["ssd"]], tmp_path / "both")
+    settings = {"epochs": 1, "finetune_epochs": 0, "batch_size": 8}
+    smoke = get_profile("smoke")
+    first = shared_joint_training(
+        "ours_resnet18", pairs, tmp_path / "a", smoke, 0, with_pose=True, **settings
+    )
+    trained = sorted(networks_dir().iterdir())
+    second = shared_joint_training(
+        "ours_resnet18", pairs, tmp_path / "b", smoke, 0, with_pose=True, **settings
+    )
+    assert first == second and sorted(networks_dir().iterdir()) == trained  # reused
+    model, meta = load_checkpoint(tmp_path / "b")
+    assert set(model.heads) == {"mode", "pose"}
+    assert {"val_ce", "val_accuracy", "val_rl"} <= set(
+        json.loads((tmp_path / "b" / "best.json").read_text())["val"]
+    )
+    # Another training (the classifier alone) is another network.
+    shared_joint_training(
+        "ours_resnet18", pairs, tmp_path / "c", smoke, 0, with_pose=False, **settings
+    )
+    assert len(list(networks_dir().iterdir())) == len(trained) + 1

@@ -203,6 +203,63 @@ def _replace_with_copy(source: Path, out: Path) -> None:
     staged.rename(out)
 
 
+def shared_joint_training(
+    encoder: str,
+    data: Path,
+    out: Path,
+    profile: Any,
+    seed: int,
+    *,
+    with_pose: bool,
+    classifier_weight: float = 1.0,
+    **settings: Any,
+) -> dict[str, Any]:
+    """Train (or reuse, see ``shared_training``) ``encoder`` with a ``mode`` classifier head
+    (LSD 0 / SSD 1), and a ``pose`` head beside it when ``with_pose``, on dataset folder
+    ``data`` into run folder ``out`` (``vsbench.training.joint.train_joint``). ``settings``
+    replace fields of the profile's schedule or are train's options, as for
+    ``shared_pose_training``. Returns the training's identity."""
+    from vsbench.data.format import dataset_key
+
+    heads = ["mode", "pose"] if with_pose else ["mode"]
+    identity = {
+        "kind": "joint" if with_pose else "classifier",
+        "encoder": encoder,
+        "data": dataset_key(data),
+        "schedule": profile.training.to_dict(),
+        "seed": seed,
+        "classifier_weight": classifier_weight,
+        "settings": _jsonable(settings),
+        "parts": code_identity([*encoder_modules(encoder, []), *_head_modules(heads)]),
+    }
+
+    def run(folder: Path) -> None:
+        from vsbench.training.joint import train_joint
+
+        train_joint(
+            encoder,
+            data,
+            folder,
+            with_pose=with_pose,
+            classifier_weight=classifier_weight,
+            profile=profile,
+            seed=seed,
+            **settings,
+        )
+
+    shared_training(identity, out, run)
+    return identity
+
+
+def _head_modules(kinds: list[str]) -> list[str]:
+    """The modules of the registered heads a joint training builds (``mode`` is the
+    ``classifier`` head, ``pose`` the ``pose`` head)."""
+    from vsbench import plugins
+
+    names = {"mode": "classifier", "pose": "pose"}
+    return sorted({module_of(plugins.get("head", names[k]).obj) for k in kinds})
+
+
 def pose_training_key(
     encoder: str,
     data: Path,

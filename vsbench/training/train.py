@@ -115,7 +115,14 @@ def train(
     the paper fine-tuned its simulation-trained network on 100 real pairs; with ``init_from``.
 
     ``heads`` and ``make_module(model, settings)`` (a Lightning module; by default
-    ``PoseRegression``) let a method train other heads the same way, e.g. a domain classifier.
+    ``PoseRegression``) let a method train other heads the same way, e.g. a domain classifier
+    (``vsbench.training.joint``). The module's contract: ``training_step`` returns the loss;
+    validation logs ``val_rl``, the score (lower is better) by which ``best.safetensors`` is
+    kept (an epoch without it keeps nothing); the model is ``module.model``, the
+    ``PairModel`` passed in, since that is what the checkpoint saves; its optimizers take
+    the resolved schedule's ``lr`` and ``weight_decay`` from ``settings``, and the fine-tune
+    stage restarts them at ``finetune_lr`` from the best weights. ``PoseRegression`` and
+    ``JointRegression`` (both in ``vsbench.api``) are the models to follow.
 
     ``data`` / ``val_data``: dataset folders or dataset objects; without ``val_data`` the
     schedule's ``val_fraction`` of ``data`` (a seeded split) validates. ``schedule`` defaults

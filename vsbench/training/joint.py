@@ -1,9 +1,14 @@
 """Training a model whose heads include a domain classifier (``mode``: 0 = lsd, 1 = ssd).
 
-``vsbench.training.train`` fits a pose head by default; the switching methods also need a
+``vsbench.training.train`` fits a pose head by default; a switching method may also need a
 classifier, alone (cnn_switch) or beside the pose head (implicit_switch). This is that path:
 ``train`` with these heads and a Lightning module that adds the cross-entropy, so a run folder
-looks the same: ``best.safetensors`` + ``best.json`` and ``train.json``.
+looks the same: ``best.safetensors`` + ``best.json`` and ``train.json``. Plugins reach it as
+``vsbench.api.shared_joint_training`` (trained once per identity, as pose regressors are).
+
+A custom Lightning module (``train(..., make_module=...)``) follows ``JointRegression``: its
+``training_step`` returns the loss, and validation must log ``val_rl``, the score (lower is
+better) by which the best checkpoint is kept.
 """
 
 from __future__ import annotations
@@ -13,7 +18,9 @@ from typing import Any
 
 import torch
 
-from vsbench.api import PoseRegression, Profile, images_to_input, train
+from vsbench.models.modules import images_to_input
+from vsbench.profiles import Profile
+from vsbench.training.module import PoseRegression
 
 MODE_HEAD = "mode"
 POSE_HEAD = "pose"
@@ -100,6 +107,8 @@ def train_joint(
             lr=settings.lr,
             weight_decay=settings.weight_decay,
         )
+
+    from vsbench.training.train import train
 
     train(
         encoder,
