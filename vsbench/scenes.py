@@ -127,16 +127,25 @@ def _fovy_jitter(value: Any) -> float:
 # --------------------------------------------------------------------------- scene
 
 
+# Set in worker processes that render and never train (``vsbench.data.generate``'s workers).
+RENDER_ONLY = "VSBENCH_RENDER_ONLY"
+
+
 def load_triton_before_gl() -> None:
     """Import triton, where installed, before the first offscreen GL context exists.
 
     Triton carries its own LLVM. Loaded after Mesa's software rasterizer (llvmpipe, which links
     the system LLVM) it crashes the process with a segmentation fault; loaded before, both work.
     torch loads triton lazily (Lightning and torch.compile do), so a process that renders and
-    then trains would crash without this.
+    then trains would crash without this. A worker process that only renders (data generation
+    and servo render workers set ``RENDER_ONLY``) never loads triton: one LLVM in the process
+    instead of two.
     """
     import importlib.util
+    import os
 
+    if os.environ.get(RENDER_ONLY) == "1":
+        return
     if importlib.util.find_spec("triton") is not None:
         import triton  # noqa: F401
 

@@ -198,3 +198,41 @@ def test_a_shard_finished_by_another_writer_is_kept(tmp_path: Path) -> None:
     again = fmt.write_shard(tmp_path / "shard-00000", **arrays)
     assert first == again
     assert [p.name for p in tmp_path.iterdir()] == ["shard-00000"]
+
+
+def test_a_pool_whose_worker_dies_starts_again_for_the_shards_left(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """As when a worker dies of a native crash: the shards the pool finished are kept, new
+    workers render the rest, and the dataset is the one a single process makes."""
+    spec = make_spec(preset="lsd", n=12, size=16, seed=4, shard_size=3)
+    single = generate_dataset(spec, tmp_path / "single", progress=False)
+    real_pool = gen._run_pool
+    calls: list[list[int]] = []
+
+    def dying_pool(spec, todo, offsets, folder, workers, advance):  # noqa: ANN001, ANN202
+        calls.append(list(todo))
+        if len(calls) == 1:  # the first pool renders one shard, then a worker dies
+            real_pool(spec, todo[:1], offsets, folder, 1, advance)
+            raise gen.WorkerDied("a generation worker died (killed)")
+        return real_pool(spec, todo, offsets, folder, workers, advance)
+
+    monkeypatch.setattr(gen, "_run_pool", dying_pool)
+    pooled = generate_dataset(spec, tmp_path / "pooled", workers=2, progress=False)
+    assert calls == [[0, 1, 2, 3], [1, 2, 3]]
+    assert "starting new workers for the 3 shards left" in capsys.readouterr().err
+    assert _tree_bytes(pooled) == _tree_bytes(single)
+    assert fmt.verify(pooled) == []
+
+
+def test_a_pool_that_keeps_dying_stops_with_one_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    spec = make_spec(preset="lsd", n=6, size=16, seed=4, shard_size=3)
+
+    def always_dying(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        raise gen.WorkerDied("a generation worker died (killed)")
+
+    monkeypatch.setattr(gen, "_run_pool", always_dying)
+    with pytest.raises(gen.WorkerDied, match="a generation worker died"):
+        generate_dataset(spec, tmp_path / "out", workers=2, progress=False)

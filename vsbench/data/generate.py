@@ -40,7 +40,7 @@ from vsbench.offsets import (
     resolve_ranges,
     sample_offsets,
 )
-from vsbench.scenes import Randomization, Scene
+from vsbench.scenes import RENDER_ONLY, Randomization, Scene
 
 DEFAULT_SHARD_SIZE = 250
 PROGRESS_EVERY = 8  # pairs between progress messages from a worker
@@ -207,6 +207,8 @@ def _init_worker(queue: Any) -> None:
     # Parallelism comes from the processes; a software GL rasterizer (Mesa llvmpipe) that also
     # starts a thread per core in each of them only oversubscribes the CPUs.
     os.environ.setdefault("LP_NUM_THREADS", "1")
+    # It never trains, so it never needs triton's LLVM beside Mesa's (load_triton_before_gl).
+    os.environ[RENDER_ONLY] = "1"
     # A terminal's Ctrl-C reaches the whole process group: the parent handles it alone.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _die_with_parent()
@@ -447,9 +449,57 @@ def _generate_into(folder: Path, spec: DatasetSpec, workers: int, progress: bool
             finally:
                 close_worker_scene()
         else:
-            records.update(_run_pool(spec, todo, offsets, folder, workers, advance))
+            _pool_with_restarts(spec, todo, offsets, folder, workers, advance, records)
     shards = [records[i] for i in range(spec.shard_count)]
     fmt.write_json_atomic(folder / fmt.MANIFEST, build_manifest(spec, scene_info, shards, True))
+
+
+# How often a pool whose worker died is started again for the shards left. A worker once died
+# of native heap corruption (``free(): corrupted unsorted chunks``) mid-dataset without
+# reproducing; a shard's pairs depend on the seed and their index alone and a shard is
+# written atomically, so the shards left render the same in new workers.
+POOL_RESTARTS = 2
+
+
+class WorkerDied(VsbenchError):
+    """A generation worker process died (killed, out of memory, a native crash)."""
+
+
+def _pool_with_restarts(
+    spec: DatasetSpec,
+    todo: list[int],
+    offsets: np.ndarray,
+    folder: Path,
+    workers: int,
+    advance: Any,
+    records: dict[int, dict[str, Any]],
+) -> None:
+    """Render shards ``todo`` into ``records`` in a pool, started again (``POOL_RESTARTS``
+    times at most) for the shards left when a worker dies."""
+    from vsbench.notices import notice
+
+    left = list(todo)
+    for attempt in range(POOL_RESTARTS + 1):
+        try:
+            records.update(_run_pool(spec, left, offsets, folder, workers, advance))
+            return
+        except WorkerDied as died:
+            # What the other workers finished before the pool broke is on disk.
+            fmt.remove_temporaries(folder)
+            for i in left:
+                shard = folder / fmt.shard_name(i)
+                if i not in records and (shard / "images.npy").exists():
+                    start, stop = spec.shard_bounds(i)
+                    records[i] = fmt.shard_record(shard, stop - start)
+            left = [i for i in left if i not in records]
+            if attempt == POOL_RESTARTS or not left:
+                if left:
+                    raise
+                return
+            notice(
+                f"{died}; starting new workers for the {len(left)} shards left (their pairs "
+                "are the same: each depends on the seed and its index alone)"
+            )
 
 
 def _run_pool(
@@ -485,7 +535,7 @@ def _run_pool(
             for future in finished:
                 results[pending.pop(future)] = future.result()
     except BrokenProcessPool as error:
-        raise VsbenchError(
+        raise WorkerDied(
             "a generation worker died (killed, out of memory, or started by a script without "
             f"{MAIN_GUARD})"
         ) from error
