@@ -73,6 +73,8 @@ def test_plugins_show_prints_doc_and_parameters(add_plugin, capsys):
         It has a longer explanation too.
         """
 
+        stem_channels, feature_channels = 4, 8
+
         def __init__(self, width: int = 8, depth: int = 2) -> None:
             self.width, self.depth = width, depth
 

@@ -73,6 +73,18 @@ _LAZY: dict[str, str] = {
     "shared_training": "vsbench.training.shared",
     "shared_pose_training": "vsbench.training.shared",
     "shared_joint_training": "vsbench.training.shared",
+    # the builtin recipes' training blocks: their settings, the switches' LSD-then-SSD pair
+    "DEFAULT_ENCODER": "vsbench.training.pose_recipes",
+    "VSBENCH_FIT": "vsbench.training.pose_recipes",
+    "PAPER_FIT": "vsbench.training.pose_recipes",
+    "CORRECTIONS": "vsbench.training.pose_recipes",
+    "NO_CORRECTIONS": "vsbench.training.pose_recipes",
+    "POSE_RECIPES": "vsbench.training.pose_recipes",
+    "SWITCH_RECIPES": "vsbench.training.pose_recipes",
+    "with_recipe": "vsbench.training.pose_recipes",
+    "without_none": "vsbench.training.pose_recipes",
+    "train_lsd_then_ssd": "vsbench.training.pose_recipes",
+    "combined": "vsbench.training.pose_recipes",
     "JointRegression": "vsbench.training.joint",
     # meta-learning and freezing parts of a model
     "MAML": "vsbench.training.maml",

@@ -52,6 +52,7 @@ COMPUTING: frozenset[str] = frozenset(
         "vsbench.training.maml",
         "vsbench.training.meta_module",
         "vsbench.training.module",
+        "vsbench.training.pose_recipes",
         "vsbench.training.precision",
         "vsbench.training.shared",
         "vsbench.training.train",

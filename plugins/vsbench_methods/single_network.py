@@ -9,10 +9,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from vsbench.api import Method, Profile
-from vsbench_methods.pose_training import (
+from vsbench.api import (
     DEFAULT_ENCODER,
     POSE_RECIPES,
+    Method,
+    Profile,
     combined,
     with_recipe,
 )

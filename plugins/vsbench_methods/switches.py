@@ -11,11 +11,15 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from vsbench.api import MODE_SSD, Method, Observation, Profile, UsageError
-from vsbench_methods.pose_training import (
+from vsbench.api import (
     DEFAULT_ENCODER,
+    MODE_SSD,
     POSE_RECIPES,
     SWITCH_RECIPES,
+    Method,
+    Observation,
+    Profile,
+    UsageError,
     combined,
     train_lsd_then_ssd,
     with_recipe,

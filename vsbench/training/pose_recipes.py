@@ -1,13 +1,17 @@
-"""How the learned methods train their pose networks: the recipe's defaults, the LSD-then-SSD
+"""How the learned methods train their pose networks: the recipes' settings, the LSD-then-SSD
 pair of a switch, and LSD + SSD joined into one dataset. Every pose regressor is trained once
-and shared by the methods that ask for the same one (``vsbench.api.shared_pose_training``)."""
+and shared by the methods that ask for the same one (``vsbench.api.shared_pose_training``),
+so a plugin that calls ``train_lsd_then_ssd`` with the ``vsbench`` recipe's settings gets the
+very networks the builtin switches train. Plugins reach all of it through ``vsbench.api``."""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
 
-from vsbench.api import Profile, Recipe, content_key, datasets_dir
+from vsbench.data.cache import content_key, datasets_dir
+from vsbench.profiles import Profile
+from vsbench.recipes import Recipe
 
 DEFAULT_ENCODER = "ours_resnet18"
 
@@ -70,7 +74,7 @@ def train_lsd_then_ssd(
     fine-tuned from the LSD one when ``ssd_from_lsd`` (from scratch at CPU scale, the SSD
     regressor barely learns: its small labels carry little signal), for ``ssd_epochs``
     (default: the schedule's)."""
-    from vsbench.api import shared_pose_training
+    from vsbench.training.shared import shared_pose_training
 
     lsd = shared_pose_training(encoder, data["lsd"], out / "lsd", profile, seed, **settings)
     start = (out / "lsd", lsd) if ssd_from_lsd else None
@@ -82,7 +86,8 @@ def train_lsd_then_ssd(
 
 def combined(lsd: Path, ssd: Path) -> Path:
     """LSD + SSD in one dataset, in the dataset cache (made once per pair of sources)."""
-    from vsbench.api import combine_datasets, dataset_key
+    from vsbench.data.combine import combine_datasets
+    from vsbench.data.format import dataset_key
 
     keys = [dataset_key(p) for p in (lsd, ssd)]
     return combine_datasets([lsd, ssd], datasets_dir() / f"combined-{content_key(keys)}")
