@@ -32,11 +32,11 @@ class FirstNetwork(NetworkPolicy):
         return Estimate(pose, np.full(len(rows), NO_MODE))
 
 
-def write_network(folder: Path, size: int = SIZE, seed: int = 0) -> Path:
+def write_network(folder: Path, size: int = SIZE, seed: int = 0, heads: dict | None = None) -> Path:
     import torch
 
     torch.manual_seed(seed)
-    model = create_model("ours_resnet18", {"pose": "pose"}, pretrained=False)
+    model = create_model("ours_resnet18", heads or {"pose": "pose"}, pretrained=False)
     save_checkpoint(model, folder / "best", {"image_size": size})
     return folder
 
@@ -46,6 +46,10 @@ def artifact(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("artifact")
     write_network(root / "lsd")
     write_network(root / "big", size=64, seed=1)
+    write_network(
+        root / "three_way", heads={"mode": {"head": "classifier", "options": {"classes": 3}}}
+    )
+    write_network(root / "classifier", heads={"mode": "classifier"})
     return root
 
 
@@ -93,3 +97,12 @@ def test_networks_of_different_sizes_are_refused_in_one_line(artifact: Path) -> 
 def test_a_folder_without_a_trained_network_is_refused_in_one_line(tmp_path: Path) -> None:
     with pytest.raises(UsageError, match="holds no trained model"):
         load_networks(tmp_path, ["lsd"], "32-true", True)
+
+
+def test_a_classifier_with_the_wrong_number_of_classes_is_refused_in_one_line(
+    artifact: Path,
+) -> None:
+    nets = load_networks(artifact, ["lsd", "three_way", "classifier"], "32-true", True)
+    FirstNetwork({"lsd": nets["lsd"]}, auxiliary={"classifier": nets["classifier"]})
+    with pytest.raises(UsageError, match=r"three_way: its mode head has 3 classes; a domain"):
+        FirstNetwork({"lsd": nets["lsd"]}, auxiliary={"classifier": nets["three_way"]})

@@ -18,6 +18,9 @@ from vsbench.geometry import inverse_label
 from vsbench.methods import Estimate, Observation, Policy
 from vsbench.notices import notice
 
+# A domain classifier's classes: MODE_LSD (0) and MODE_SSD (1).
+MODE_CLASSES = 2
+
 
 def fast_precision(precision: str) -> str:
     """The precision the optimized path runs for ``precision``: ``auto`` is bf16 where the CPU
@@ -70,6 +73,14 @@ class Network:
         self.heads = set(self.meta["heads"])
         self.encoded: Any = None  # the reference features of the episodes started
         self._buffers: dict[tuple[int, ...], Any] = {}
+
+    def mode_classes(self) -> int | None:
+        """The number of classes of the ``mode`` head, None without one (or unrecorded)."""
+        head = self.meta["heads"].get("mode") if isinstance(self.meta["heads"], dict) else None
+        if not isinstance(head, dict):
+            return None
+        classes = head.get("options", {}).get("classes")
+        return int(classes) if classes is not None else None
 
     def require(self, head: str, role: str) -> None:
         if head not in self.heads:
@@ -182,9 +193,17 @@ class NetworkPolicy(Policy):
         auxiliary: dict[str, Network] | None = None,
         **described: Any,
     ) -> None:
-        sizes = {net.image_size for net in [*networks.values(), *(auxiliary or {}).values()]}
+        every = [*networks.values(), *(auxiliary or {}).values()]
+        sizes = {net.image_size for net in every}
         if len(sizes) > 1:
             raise UsageError(f"the method's networks were trained at different sizes {sizes}")
+        for net in every:
+            classes = net.mode_classes()
+            if classes is not None and classes != MODE_CLASSES:
+                raise UsageError(
+                    f"checkpoint {net.run}: its mode head has {classes} classes; a domain "
+                    f"classifier has {MODE_CLASSES} (lsd, ssd)"
+                )
         self.networks = networks
         self.auxiliary = dict(auxiliary or {})
         self.image_size = sizes.pop() if sizes else None
