@@ -188,6 +188,9 @@ class FakeNetwork:
     def start(self, references: np.ndarray) -> None:
         pass
 
+    def mode_classes(self) -> None:
+        return None  # no mode head
+
     def _poses(self, current: np.ndarray, reference: np.ndarray) -> list[list[float]]:
         keys = zip(current[:, 0, 0, 0], reference[:, 0, 0, 0], strict=True)
         return [self.answers[(int(c), int(r))] for c, r in keys]
