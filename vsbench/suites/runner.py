@@ -291,18 +291,20 @@ def run_suite(
         for cell in spec.all_cells()
         if unregistered_names(spec, cell)
     }
-    if missing and not skip_missing:
-        raise UsageError(
-            "; ".join(f"cell {cell_id}: {why}" for cell_id, why in missing.items())
-            + ", or run the other cells with --skip-missing (the installed plugins: "
-            "vsbench plugins list)"
-        )
     full_spec = spec
     if missing:
         spec = without_cells(spec, set(missing))
-    problems = check(spec, profile)
+    # Every problem at once: the cells of missing plugins, then the others' (a typo, too).
+    problems = [] if skip_missing else [f"cell {c}: {why}" for c, why in missing.items()]
+    problems += check(spec, profile)
     if problems:
-        raise UsageError("; ".join(problems))
+        hint = (
+            ", or run the other cells with --skip-missing (the installed plugins: vsbench "
+            "plugins list)"
+            if missing and not skip_missing
+            else ""
+        )
+        raise UsageError("; ".join(problems) + hint)
     identities = cell_identities(spec, profile)
     cache.ensure_writable(home, "vsbench home")
     folder = cache.ensure_writable(results_folder(root, spec.name, profile.name), "results")
