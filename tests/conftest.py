@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -88,3 +89,42 @@ def datasets(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
             "lsd": generate_dataset(lsd, root / "lsd", progress=False),
             "ssd": generate_dataset(ssd, root / "ssd", progress=False),
         }
+
+
+def smoke_run_command(suite: Path, *extra: str) -> list[str]:
+    """``vsbench suite run SUITE --profile smoke --no-estimate`` in a new Python process (no
+    estimate: its probe line would stand before the lines tests read)."""
+    import sys
+
+    return [
+        sys.executable,
+        "-m",
+        "vsbench.cli",
+        "suite",
+        "run",
+        str(suite),
+        "--profile",
+        "smoke",
+        "--no-estimate",
+        *extra,
+    ]
+
+
+@pytest.fixture(scope="session")
+def smoke_run() -> Callable[..., Any]:
+    """``smoke_run(suite, env, *extra)``: run ``smoke_run_command`` to its end; the finished
+    process, its return code checked to be 0."""
+    import subprocess
+
+    def run(suite: Path, env: dict[str, str], *extra: str) -> subprocess.CompletedProcess:
+        done = subprocess.run(
+            smoke_run_command(suite, *extra),
+            capture_output=True,
+            text=True,
+            env=env,
+            timeout=600,
+        )
+        assert done.returncode == 0, done.stderr[-2000:]
+        return done
+
+    return run

@@ -27,30 +27,12 @@ matrix: null
 
 
 @pytest.fixture(scope="module")
-def filled(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def filled(tmp_path_factory: pytest.TempPathFactory, smoke_run) -> Path:
     """A home after one smoke run of a two-cell suite; each test gets its own copy."""
     root = tmp_path_factory.mktemp("cache")
     suite = root / "cachetest.yaml"
     suite.write_text(SUITE)
-    env = {**os.environ, "VSBENCH_HOME": str(root / "home")}
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "vsbench.cli",
-            "suite",
-            "run",
-            str(suite),
-            "--profile",
-            "smoke",
-            "--no-estimate",
-        ],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=600,
-    )
-    assert done.returncode == 0, done.stderr[-2000:]
+    smoke_run(suite, {**os.environ, "VSBENCH_HOME": str(root / "home")})
     return root / "home"
 
 

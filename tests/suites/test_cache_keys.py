@@ -173,28 +173,11 @@ def edit(package: Path, module: str, old: str, new: str) -> None:
     code_identity.clear_cache()
 
 
-def run(suite: Path, env: dict[str, str]) -> tuple[int, int]:
-    done = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "vsbench.cli",
-            "suite",
-            "run",
-            str(suite),
-            "--profile",
-            "smoke",
-            "--no-estimate",
-        ],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=600,
-    )
-    assert done.returncode == 0, done.stderr[-2000:]
-    counts = re.search(r"\((\d+) ran, (\d+) cached\)", done.stdout)
-    assert counts, done.stdout
-    return int(counts[1]), int(counts[2])
+def counts(done: subprocess.CompletedProcess) -> tuple[int, int]:
+    """(cells that ran, cells reused) of a finished suite run."""
+    found = re.search(r"\((\d+) ran, (\d+) cached\)", done.stdout)
+    assert found, done.stdout
+    return int(found[1]), int(found[2])
 
 
 def networks(home: Path) -> set[str]:
@@ -202,7 +185,7 @@ def networks(home: Path) -> set[str]:
     return {p.name for p in folder.iterdir()} if folder.is_dir() else set()
 
 
-def test_a_run_recomputes_exactly_what_an_edit_touches(tmp_path: Path) -> None:
+def test_a_run_recomputes_exactly_what_an_edit_touches(tmp_path: Path, smoke_run) -> None:
     site, home = tmp_path / "site", tmp_path / "home"
     suite = tmp_path / "keys.yaml"
     suite.write_text(SUITE)
@@ -213,25 +196,25 @@ def test_a_run_recomputes_exactly_what_an_edit_touches(tmp_path: Path) -> None:
         "PYTHONPATH": os.pathsep.join([str(site), os.environ.get("PYTHONPATH", "")]),
     }
     package = install(site)
-    assert run(suite, env) == (3, 0)
+    assert counts(smoke_run(suite, env)) == (3, 0)
     trained = networks(home)
     assert len(trained) == 1  # the method's shared regressor
     # Comments, docstrings and blank lines in both modules: every cell and network reused.
     for module, changes in COSMETIC.items():
         for old, new in changes:
             edit(package, module, old, new)
-    assert run(suite, env) == (0, 3)
+    assert counts(smoke_run(suite, env)) == (0, 3)
     # A new release of the same code: nothing reruns.
     install(site, version="0.2", files={})
-    assert run(suite, env) == (0, 3)
+    assert counts(smoke_run(suite, env)) == (0, 3)
     # One token of the method's policy: its cell reruns, on the same shared network.
     edit(package, "method.py", "GAIN = 1.0", "GAIN = 0.5")
-    assert run(suite, env) == (1, 2)
+    assert counts(smoke_run(suite, env)) == (1, 2)
     assert networks(home) == trained
     # The backbone pools by max instead of average: both cells on it rerun and the
     # regressor is trained again; the constant baseline is kept.
     edit(package, "backbone.py", "nn.AdaptiveAvgPool2d(1)", "nn.AdaptiveMaxPool2d(1)")
-    assert run(suite, env) == (2, 1)
+    assert counts(smoke_run(suite, env)) == (2, 1)
     assert len(networks(home) - trained) == 1
 
 

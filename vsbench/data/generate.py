@@ -20,7 +20,7 @@ import os
 import platform
 import signal
 import sys
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -426,19 +426,27 @@ def _scene_info(spec: DatasetSpec) -> dict[str, Any]:
         scene.close()
 
 
+def finished_shards(
+    folder: Path, spec: DatasetSpec, indices: Iterable[int]
+) -> dict[int, dict[str, Any]]:
+    """The records of the shards among ``indices`` already written to ``folder`` (a shard is
+    written whole or not at all)."""
+    records = {}
+    for i in indices:
+        shard = folder / fmt.shard_name(i)
+        if (shard / "images.npy").exists():
+            start, stop = spec.shard_bounds(i)
+            records[i] = fmt.shard_record(shard, stop - start)
+    return records
+
+
 def _generate_into(folder: Path, spec: DatasetSpec, workers: int, progress: bool) -> None:
     fmt.remove_temporaries(folder)
     scene_info = _scene_info(spec)
     fmt.write_json_atomic(folder / fmt.MANIFEST, build_manifest(spec, scene_info, [], False))
     offsets = dataset_offsets(spec)
-    done = {
-        i for i in range(spec.shard_count) if (folder / fmt.shard_name(i) / "images.npy").exists()
-    }
-    todo = [i for i in range(spec.shard_count) if i not in done]
-    records: dict[int, dict[str, Any]] = {}
-    for i in done:
-        start, stop = spec.shard_bounds(i)
-        records[i] = fmt.shard_record(folder / fmt.shard_name(i), stop - start)
+    records = finished_shards(folder, spec, range(spec.shard_count))
+    todo = [i for i in range(spec.shard_count) if i not in records]
     already = sum(r["n"] for r in records.values())
     with _progress_bar(spec, already, progress) as advance:
         if workers == 1 or len(todo) <= 1:
@@ -486,11 +494,7 @@ def _pool_with_restarts(
         except WorkerDied as died:
             # What the other workers finished before the pool broke is on disk.
             fmt.remove_temporaries(folder)
-            for i in left:
-                shard = folder / fmt.shard_name(i)
-                if i not in records and (shard / "images.npy").exists():
-                    start, stop = spec.shard_bounds(i)
-                    records[i] = fmt.shard_record(shard, stop - start)
+            records.update(finished_shards(folder, spec, [i for i in left if i not in records]))
             left = [i for i in left if i not in records]
             if attempt == POOL_RESTARTS or not left:
                 if left:
