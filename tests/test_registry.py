@@ -220,4 +220,6 @@ def test_a_method_that_inherits_fit_from_a_complete_method_is_accepted():
     class Variant(Named):
         name = "variant"
 
-    Registry("method", Method).register("variant", Variant, plugin="p")
+    registry = Registry("method", Method)
+    registry.register("variant", Variant, plugin="p")
+    assert registry.get("variant").obj is Variant

@@ -86,7 +86,8 @@ def _parsed(path: Path, mtime_ns: int, size: int) -> tuple[str, ast.Module]:
     except (SyntaxError, ValueError) as exc:
         line = f" line {exc.lineno}" if getattr(exc, "lineno", None) else ""
         raise CodeIdentityError(f"cannot parse {path}{line} for its code identity: {exc}") from None
-    dumped = ast.dump(_without_docstrings(ast.parse(data)), include_attributes=False)
+    # One tree for both uses: a docstring holds no import.
+    dumped = ast.dump(_without_docstrings(tree), include_attributes=False)
     return hashlib.sha256(dumped.encode()).hexdigest()[:16], tree
 
 

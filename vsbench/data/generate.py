@@ -496,10 +496,10 @@ def _pool_with_restarts(
             fmt.remove_temporaries(folder)
             records.update(finished_shards(folder, spec, [i for i in left if i not in records]))
             left = [i for i in left if i not in records]
-            if attempt == POOL_RESTARTS or not left:
-                if left:
-                    raise
+            if not left:
                 return
+            if attempt == POOL_RESTARTS:
+                raise
             notice(
                 f"{died}; starting new workers for the {len(left)} shards left (their pairs "
                 "are the same: each depends on the seed and its index alone)"

@@ -149,10 +149,8 @@ def missing_plugin_problem(
 
 def without_cells(spec: SuiteSpec, skipped: set[str]) -> SuiteSpec:
     """``spec`` with the cells ``skipped`` left out (a matrix becomes its listed cells)."""
-    from vsbench.suites.spec import SuiteSpec as Spec
-
     kept = [cell.model_dump() for cell in spec.all_cells() if cell.id not in skipped]
-    return Spec.model_validate({**spec.model_dump(), "cells": kept, "matrix": None})
+    return SuiteSpec.model_validate({**spec.model_dump(), "cells": kept, "matrix": None})
 
 
 def cell_identities(spec: SuiteSpec, profile: Profile) -> dict[str, dict[str, Any]]:
