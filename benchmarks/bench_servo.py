@@ -6,9 +6,13 @@ symmetric estimate), apply the control law. Each method runs its plain policy (`
 fp32, full forwards: the path before the optimization) and its default policy (the optimized
 path, default precision) on the same episodes (same scene seeds and start offsets).
 
-Networks: a trained artifact given with ``--artifact`` for the method that wrote it; freshly
-initialized weights of the same architecture for every other method (the time does not depend
-on the weights' values). The output says which.
+Networks: a trained artifact given with ``--artifact`` (repeatable) for the method that wrote
+it; with ``--fit PROFILE`` every other method fitted at that profile (``vsbench fit``: shared
+networks are trained once, so cnn_switch and a method built on its networks run the same
+weights); else freshly initialized weights of the same architecture for every builtin method
+in ``METHODS`` (the time of a method that runs the same networks whatever they answer does not
+depend on their values; a method whose networks' answers decide what runs, a blend, needs
+trained ones). The output says which.
 
     python benchmarks/bench_servo.py                      # 224², every method
     python benchmarks/bench_servo.py --size 64 --steps 20 --methods lsd_only
@@ -19,7 +23,11 @@ the scene's servo preset (``real``). The servo velocities are capped (0.1 m/s, 0
 every scene, so that fresh weights keep an arm within what it can follow; the cap costs
 nothing. An episode the arm blocks ends early; the output counts them.
 
-The last line is ``servo steps/s: naive X, optimized Y, ratio Z`` for lsd_only.
+    python benchmarks/bench_servo.py --methods soft_switch,cnn_switch --fit smoke
+
+With two or more methods, a line ``optimized steps/s relative to LAST: ...`` gives each
+method's steps/s over the last one's. The last line is ``servo steps/s: naive X, optimized Y,
+ratio Z`` for lsd_only.
 """
 
 from __future__ import annotations
@@ -206,7 +214,18 @@ def main() -> None:
     parser.add_argument(
         "--methods", default=",".join(METHODS), help=f"comma-separated (default {METHODS})"
     )
-    parser.add_argument("--artifact", type=Path, help="a trained artifact (its method uses it)")
+    parser.add_argument(
+        "--artifact",
+        type=Path,
+        action="append",
+        default=[],
+        help="a trained artifact (its method uses it; repeatable)",
+    )
+    parser.add_argument(
+        "--fit",
+        metavar="PROFILE",
+        help="fit the methods without an artifact at this profile (its image size)",
+    )
     parser.add_argument(
         "--precision",
         default="auto",
@@ -221,31 +240,49 @@ def main() -> None:
     from vsbench.hardware import cpu_has_fast_bf16, cpu_model
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    unknown = sorted(set(methods) - set(METHODS))
+    trained = {}
+    for artifact in args.artifact:
+        method = json.loads((artifact / "method.json").read_text())["method"]
+        trained[method] = artifact
+        if method not in methods:
+            methods.insert(0, method)
+    registered = {entry.name for entry in plugins.registries()["method"]}
+    unknown = sorted(set(methods) - registered)
     if unknown:
-        parser.error(f"unknown methods {unknown} (known: {METHODS})")
+        parser.error(f"unknown methods {unknown} (registered: {sorted(registered)})")
+    untrainable = [m for m in methods if m not in METHODS and m not in trained]
+    if untrainable and not args.fit:
+        parser.error(
+            f"{untrainable}: no fresh-weights layout for these; give --artifact or --fit PROFILE"
+        )
+    size = args.size
+    if args.fit:
+        from vsbench.profiles import get_profile
+
+        size = get_profile(args.fit).image_size
     bf16 = cpu_has_fast_bf16()
     print(f"cpu: {cpu_model()} ({os.cpu_count()} cores, torch threads {torch.get_num_threads()})")
     print(f"bf16 fast path (AMX / AVX-512 BF16): {'yes' if bf16 else 'no'}")
     scene_cls = plugins.get("scene", args.scene).obj
     print(
         f"scene {args.scene} ({scene_cls.servo_scenario} starts), encoder {ENCODER}, "
-        f"{args.size}², {args.episodes} episode(s) x {args.steps} steps"
+        f"{size}², {args.episodes} episode(s) x {args.steps} steps"
     )
 
-    trained = None
-    if args.artifact is not None:
-        trained = json.loads((args.artifact / "method.json").read_text())["method"]
-        if trained not in methods:
-            methods.insert(0, trained)
     rows = []
     lsd_policy = None
-    with tempfile.TemporaryDirectory() as temp, scene_cls(size=args.size) as scene:
+    with tempfile.TemporaryDirectory() as temp, scene_cls(size=size) as scene:
         for method in methods:
-            if method == trained:
-                artifact, weights = args.artifact, f"trained ({args.artifact.name})"
+            if method in trained:
+                artifact = trained[method]
+                weights = f"trained ({artifact.name})"
+            elif args.fit:
+                from vsbench.commands.fit import fit_method
+
+                artifact = fit_method(method, Path(temp) / method, get_profile(args.fit))
+                weights = f"fit ({args.fit})"
             else:
-                artifact, weights = fresh_artifact(method, Path(temp) / method, args.size), "fresh"
+                artifact, weights = fresh_artifact(method, Path(temp) / method, size), "fresh"
             policies = {
                 "naive": method_object(method).policy(artifact, fast=False, precision="32-true"),
                 "optimized": method_object(method).policy(artifact, precision=args.precision),
@@ -276,12 +313,21 @@ def main() -> None:
             + (f"  ({f['blocked']} blocked)" if f["blocked"] else "")
         )
     print()
+    optimized = {
+        method: f["steps_per_s"] for method, label, _, _, f in rows if label == "optimized"
+    }
+    if len(optimized) > 1:
+        last = methods[-1]
+        print(
+            f"optimized steps/s relative to {last}: "
+            + ", ".join(f"{m} {v / optimized[last]:.2f}" for m, v in optimized.items() if m != last)
+        )
     lsd = {label: f for method, label, _, _, f in rows if method == "lsd_only"}
     if lsd_policy is None or len(lsd) < 2:
         print("(lsd_only not run: no roofline and no servo steps/s line)")
         return
     precision = lsd_policy.describe()["precision"][0]
-    flops = forward_flops(lsd_policy, args.size)
+    flops = forward_flops(lsd_policy, size)
     peaks = {"32-true": matmul_gflops(torch.float32)}
     if bf16:
         peaks["bf16-mixed"] = matmul_gflops(torch.bfloat16)

@@ -21,6 +21,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 import pytest
@@ -273,7 +274,7 @@ def test_listing_plugins_loads_the_example_and_nothing_heavy(example: Path) -> N
     result = json.loads(done.stdout)
     plugin = {(e["kind"], e["name"]): e["plugin"] for e in result["listing"]["entries"]}
     assert plugin["backbone", "smallnet"] == PLUGIN
-    assert plugin["method", "blend_switch"] == PLUGIN
+    assert plugin["method", "soft_switch"] == PLUGIN
     for design in ("single", "siamese", "ours"):
         assert plugin["encoder", f"{design}_smallnet"] == f"builtin+{PLUGIN}"
     assert result["listing"]["plugins"][PLUGIN] == PACKAGE
@@ -365,8 +366,8 @@ def artifact(
     from vsbench import plugins
     from vsbench.api import get_profile
 
-    method = plugins.get("method", "blend_switch").obj()
-    out = tmp_path_factory.mktemp("artifact") / "blend"
+    method = plugins.get("method", "soft_switch").obj()
+    out = tmp_path_factory.mktemp("artifact") / "soft"
     fitted = method.fit(
         data, out, profile=get_profile("smoke"), encoder="ours_smallnet", seed=0, **FAST
     )
@@ -374,97 +375,172 @@ def artifact(
     return out
 
 
-def test_fit_writes_both_networks_and_method_json(artifact: Path) -> None:
+def code_lines(source: str) -> int:
+    """Lines of a module that are neither blank, a comment nor part of a docstring."""
+    docstrings: set[int] = set()
+    for node in ast.walk(ast.parse(source)):
+        body = getattr(node, "body", None)
+        if isinstance(body, list) and body and isinstance(body[0], ast.Expr):
+            value = body[0].value
+            if isinstance(value, ast.Constant) and isinstance(value.value, str):
+                docstrings |= set(range(body[0].lineno, body[0].end_lineno + 1))
+    return sum(
+        1
+        for number, line in enumerate(source.splitlines(), 1)
+        if line.strip() and not line.strip().startswith("#") and number not in docstrings
+    )
+
+
+def test_code_lines_leave_out_docstrings_comments_and_blanks() -> None:
+    source = 'def f():\n    """Doc,\n    two lines."""\n\n    # why\n    return 1  # one\n'
+    assert code_lines(source) == 2
+
+
+def test_the_method_is_sixty_lines_of_code(guide: str) -> None:
+    source = package_files(guide)[f"{PACKAGE}/soft.py"]
+    assert code_lines(source) <= 60
+    stated = re.search(r"the whole method: (\d+) lines of code \((\d+) with docstrings", guide)
+    assert stated, "the guide says how long the method is"
+    assert (int(stated[1]), int(stated[2])) == (code_lines(source), len(source.splitlines()))
+
+
+def test_fit_writes_the_three_networks_and_method_json(artifact: Path) -> None:
     from vsbench.api import TrainResult, weights_bytes
 
     contents = json.loads((artifact / "method.json").read_text())
-    assert set(contents) == {"method", "encoder", "networks", "blend"}
-    assert contents["method"] == "blend_switch" and contents["encoder"] == "ours_smallnet"
-    assert contents["networks"] == ["lsd", "ssd"]
-    assert 0 <= contents["blend"]["low"] < contents["blend"]["high"]
-    for network in contents["networks"]:
+    assert contents == {
+        "method": "soft_switch",
+        "encoder": "ours_smallnet",
+        "networks": ["lsd", "ssd", "classifier"],
+    }
+    for network in ("lsd", "ssd"):
         result = TrainResult.read(artifact / network)
         assert result.encoder == "ours_smallnet" and result.epochs == 1
-    ssd = TrainResult.read(artifact / "ssd")
-    assert ssd.provenance["init_from"] == str(artifact / "lsd")
+    assert TrainResult.read(artifact / "ssd").provenance["init_from"] is not None
+    assert (artifact / "classifier" / "best.safetensors").is_file()
     assert weights_bytes(artifact) > 0
 
 
-def test_the_policy_blends_per_episode(artifact: Path, data: dict[str, Path]) -> None:
+def test_cnn_switch_reuses_the_networks_it_trained(
+    artifact: Path, data: dict[str, Path], tmp_path: Path
+) -> None:
+    """The guide's claim: the same settings give cnn_switch the very same three networks,
+    copied from the shared cache rather than trained again."""
     from vsbench import plugins
-    from vsbench.api import MODE_LSD, MODE_SSD, Estimate, Observation, Policy, load_dataset
+    from vsbench.api import get_profile
+    from vsbench.training.shared import networks_dir
 
-    policy = plugins.get("method", "blend_switch").obj().policy(artifact)
-    assert isinstance(policy, Policy) and policy.image_size == SIZE
-    ds = load_dataset(data["lsd"])
-    pairs = np.stack([ds.pair(i) for i in range(3)])  # (3, 2, H, W, 3)
-    current, references = pairs[:, 0], pairs[:, 1]
-    policy.start(references)
-
-    def estimate(rows: list[int], episodes: list[int], photometric: list[float]) -> Estimate:
-        observation = Observation(
-            current[rows],
-            references[episodes],
-            np.asarray(episodes),
-            np.asarray(photometric),
-            0,
-            np.zeros((len(rows), 6)),
-        )
-        return policy.estimate(observation)
-
-    high = json.loads((artifact / "method.json").read_text())["blend"]["high"]
-    answer = estimate([0, 1, 2], [0, 1, 2], [0.0, 10 * high, 0.0])
-    assert answer.pose.shape == (3, 6) and answer.pose.dtype == np.float64
-    assert np.isfinite(answer.pose).all()
-    assert answer.mode.shape == (3,) and answer.mode.tolist() == [MODE_SSD, MODE_LSD, MODE_SSD]
-    assert json.dumps(policy.describe())
-
-    # Episode 1 dropped out: two rows, for episodes 2 and 0. Each episode's bias is its
-    # network's answer on (I*, I*), so the goal image itself gives a zero estimate.
-    at_goal = Observation(
-        references[[2, 0]], references[[2, 0]], np.array([2, 0]), np.zeros(2), 1, np.zeros((2, 6))
+    trained = sorted(p.name for p in networks_dir().iterdir())
+    cnn = plugins.get("method", "cnn_switch").obj()
+    out = cnn.fit(
+        data, tmp_path / "cnn", profile=get_profile("smoke"), encoder="ours_smallnet", **FAST
     )
-    answer = policy.estimate(at_goal)
-    assert answer.pose.shape == (2, 6)
-    assert np.allclose(answer.pose, 0.0, atol=1e-5)
+    assert sorted(p.name for p in networks_dir().iterdir()) == trained
+    for network in ("lsd", "ssd", "classifier"):
+        ours = (artifact / network / "best.safetensors").read_bytes()
+        assert (out / network / "best.safetensors").read_bytes() == ours
+
+
+def _observation(current: np.ndarray, references: np.ndarray, episodes: list[int]) -> Any:
+    from vsbench.api import Observation
+
+    n = len(episodes)
+    rows = np.asarray(episodes)
+    return Observation(current[rows], references[rows], rows, np.zeros(n), 0, np.zeros((n, 6)))
+
+
+def test_the_policy_blends_by_the_classifier(artifact: Path, data: dict[str, Path]) -> None:
+    from vsbench import plugins
+    from vsbench.api import MODE_LSD, MODE_SSD, Policy, load_dataset
+
+    method = plugins.get("method", "soft_switch").obj()
+    ds = load_dataset(data["lsd"])
+    pairs = np.stack([ds.pair(i) for i in range(4)])  # (4, 2, H, W, 3)
+    current, references = pairs[:, 0], pairs[:, 1]
+
+    policy = method.policy(artifact, low=0.0, high=1.0)  # w is the classifier's p
+    assert isinstance(policy, Policy) and policy.image_size == SIZE
+    policy.start(references)
+    observation = _observation(current, references, [3, 0, 2])
+    p = policy.probabilities("classifier", observation)
+    assert p.shape == (3, 2) and np.allclose(p.sum(axis=1), 1.0)
+    w = p[:, MODE_SSD]
+    lsd, ssd = policy.pose("lsd", observation), policy.pose("ssd", observation)
+    answer = policy.estimate(observation)
+    assert answer.pose.shape == (3, 6) and answer.pose.dtype == np.float64
+    assert np.allclose(answer.pose, (1 - w[:, None]) * lsd + w[:, None] * ssd, atol=1e-6)
+    assert answer.mode.tolist() == np.where(w >= 0.5, MODE_SSD, MODE_LSD).tolist()
+    assert policy.describe()["low"] == 0.0 and json.dumps(policy.describe())
+
+    # Each episode's bias is its network's answer on (I*, I*): the goal gives zero.
+    at_goal = _observation(references, references, [2, 0])
+    assert np.allclose(policy.estimate(at_goal).pose, 0.0, atol=1e-5)
+
+
+def test_a_regressor_of_weight_zero_does_not_run(artifact: Path, data: dict[str, Path]) -> None:
+    from vsbench import plugins
+    from vsbench.api import MODE_LSD, load_dataset
+
+    ds = load_dataset(data["lsd"])
+    pairs = np.stack([ds.pair(i) for i in range(3)])
+    current, references = pairs[:, 0], pairs[:, 1]
+    # A ramp above every probability the classifier gives: the SSD weight is 0 throughout.
+    policy = plugins.get("method", "soft_switch").obj().policy(artifact, low=0.999, high=1.0)
+    policy.start(references)
+    observation = _observation(current, references, [0, 1, 2])
+    assert policy.probabilities("classifier", observation)[:, 1].max() < 0.999
+    ran: list[int] = []
+    ssd = policy.networks["ssd"]
+    original = ssd.outputs
+    ssd.outputs = lambda *args, **kwargs: ran.append(1) or original(*args, **kwargs)
+    answer = policy.estimate(observation)
+    assert ran == []
+    assert np.allclose(answer.pose, policy.pose("lsd", observation))
+    assert answer.mode.tolist() == [MODE_LSD] * 3
 
 
 def test_the_policy_refuses_what_is_not_its_artifact(artifact: Path) -> None:
     from vsbench import plugins
     from vsbench.api import UsageError
 
-    method = plugins.get("method", "blend_switch").obj()
+    method = plugins.get("method", "soft_switch").obj()
     with pytest.raises(UsageError, match="needs --checkpoint"):
         method.policy(None)
-    with pytest.raises(UsageError, match="was trained for method 'blend_switch', not 'lsd_only'"):
+    with pytest.raises(UsageError, match="was trained for method 'soft_switch', not 'lsd_only'"):
         plugins.get("method", "lsd_only").obj().policy(artifact)
-    with pytest.raises(UsageError, match="needs 0 <= low < high"):
+    with pytest.raises(UsageError, match=r"needs 0 <= low < high <= 1, got 0.5 and 0.1"):
         method.policy(artifact, low=0.5, high=0.1)
 
 
-def test_the_method_servos_in_closed_loop(artifact: Path) -> None:
+def test_vsbench_fit_then_servo_runs_it(
+    example: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """The guide's commands, at smoke scale: fit the method into an artifact, servo it."""
     from vsbench.api import MODE_LSD, MODE_SSD
-    from vsbench.servo.control import ServoSettings
-    from vsbench.servo.runner import servo
+    from vsbench.cli import main
 
-    run = servo(
-        method="blend_switch",
-        checkpoint=artifact,
-        scenario="proximal",
-        episodes=2,
-        settings=ServoSettings(steps=2),
-    )
-    assert run.scene["size"] == SIZE
-    assert run.policy["calibrate_bias"] is True
-    assert len(run.episodes) == 2
-    for episode in run.episodes:
-        # Two steps under the speed limits cannot take a camera 2 m off (diverge_pe): an
+    out = tmp_path / "soft"
+    settings = ["epochs=1", "finetune_epochs=0", "batch_size=16"]
+    fit = ["fit", "--method", "soft_switch", "--profile", "smoke", "--out", str(out)]
+    fit += ["--encoder", "ours_smallnet", *[a for s in settings for a in ("--param", s)]]
+    assert main(fit) == 0
+    assert f"soft_switch fitted into {out}" in capsys.readouterr().out
+    trace = tmp_path / "run.json"
+    servo = ["servo", "--method", "soft_switch", "--checkpoint", str(out), "--episodes", "2"]
+    servo += ["--steps", "3", "--scenario", "proximal", "--out", str(trace)]
+    assert main(servo) == 0
+    run = json.loads(trace.read_text())
+    assert run["method"] == "soft_switch" and run["scene"]["size"] == SIZE
+    assert run["policy"]["calibrate_bias"] is True and run["policy"]["low"] == 0.25
+    assert len(run["episodes"]) == 2
+    for episode in run["episodes"]:
+        # Three steps under the speed limits cannot take a camera 2 m off (diverge_pe): an
         # episode that diverged had a non-finite estimate.
-        assert not episode.diverged, episode.diverged_reason
-        assert not episode.blocked, episode.blocked_reason
-        assert episode.steps_run == 2 and len(episode.mode) == 2
-        assert set(episode.mode) <= {MODE_LSD, MODE_SSD}
-        assert np.isfinite(episode.pe).all() and np.isfinite(episode.velocity).all()
+        assert not episode["diverged"], episode["diverged_reason"]
+        traces = episode["traces"]
+        assert episode["steps_run"] == 3 and len(traces["mode"]) == 3
+        assert set(traces["mode"]) <= {MODE_LSD, MODE_SSD}
+        assert np.isfinite(traces["pe"]).all() and np.isfinite(traces["velocity"]).all()
 
 
 # --------------------------------------------------------------------------- suite and tests
@@ -480,8 +556,8 @@ def test_the_example_suite_resolves(example: Path, monkeypatch: pytest.MonkeyPat
     cells = {cell.id: cell for cell in spec.all_cells()}
     assert cells["ours_smallnet"].task == "regression"
     assert cells["ours_smallnet"].encoder == "ours_smallnet"
-    servo = cells["blend_switch"]
-    assert servo.task == "servo" and servo.params["method"] == "blend_switch"
+    servo = cells["soft_switch"]
+    assert servo.task == "servo" and servo.params["method"] == "soft_switch"
     assert {"method", "scenarios", "data", "fit", "options", "servo"} == set(servo.params)
     # As on a machine with the ImageNet weights the paper profile requires (checked too).
     for entry in plugins.registries()["backbone"]:
@@ -500,7 +576,7 @@ def test_the_packages_own_tests_pass(example: Path, tmp_path: Path) -> None:
     assert len(tests) == 3
     module.test_everything_is_registered()
     module.test_every_fusion_design_gives_a_feature_vector()
-    module.test_blend_switch_needs_both_training_sets(tmp_path)
+    module.test_soft_switch_needs_both_training_sets(tmp_path)
 
 
 # --------------------------------------------------------------------------- the errors
@@ -542,11 +618,11 @@ def test_the_errors_the_guide_shows(
         module.register_backbones = register_backbones
 
     def nameless(module: ModuleType) -> None:
-        blend = type("BlendSwitch", (Method,), {"datasets": ("lsd", "ssd")})
+        soft = type("SoftSwitch", (Method,), {"datasets": ("lsd", "ssd")})
 
         @hookimpl
         def register_methods(register):  # noqa: ANN001, ANN202
-            register("blend_switch", blend)
+            register("soft_switch", soft)
 
         module.register_methods = register_methods
 

@@ -27,9 +27,8 @@ class FirstNetwork(NetworkPolicy):
     """A policy of a plugin: the first network's estimate, no modes."""
 
     def estimate(self, observation: Observation) -> Estimate:
-        rows = np.arange(len(observation.episodes))
-        pose = self.pose(next(iter(self.networks)), observation, rows)
-        return Estimate(pose, np.full(len(rows), NO_MODE))
+        pose = self.pose(next(iter(self.networks)), observation)
+        return Estimate(pose, np.full(len(observation.episodes), NO_MODE))
 
 
 def write_network(folder: Path, size: int = SIZE, seed: int = 0, heads: dict | None = None) -> Path:
@@ -46,6 +45,7 @@ def artifact(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("artifact")
     write_network(root / "lsd")
     write_network(root / "big", size=64, seed=1)
+    write_network(root / "other", seed=2)
     write_network(
         root / "three_way", heads={"mode": {"head": "classifier", "options": {"classes": 3}}}
     )
@@ -106,3 +106,49 @@ def test_a_classifier_with_the_wrong_number_of_classes_is_refused_in_one_line(
     FirstNetwork({"lsd": nets["lsd"]}, auxiliary={"classifier": nets["classifier"]})
     with pytest.raises(UsageError, match=r"three_way: its mode head has 3 classes; a domain"):
         FirstNetwork({"lsd": nets["lsd"]}, auxiliary={"classifier": nets["three_way"]})
+
+
+def test_rows_pick_the_observations_rows_and_default_to_all(artifact: Path) -> None:
+    rng = np.random.default_rng(2)
+    references = rng.integers(0, 256, size=(3, SIZE, SIZE, 3), dtype=np.uint8)
+    obs = observation(references, rng)
+    policy = FirstNetwork(load_networks(artifact, ["lsd"], "32-true", True), True, True)
+    policy.start(references)
+    every = policy.pose("lsd", obs)
+    assert every.shape == (2, 6)
+    np.testing.assert_allclose(policy.pose("lsd", obs, np.array([1])), every[1:], atol=1e-6)
+
+
+def test_probabilities_are_the_softmax_of_the_mode_head(artifact: Path) -> None:
+    rng = np.random.default_rng(3)
+    references = rng.integers(0, 256, size=(3, SIZE, SIZE, 3), dtype=np.uint8)
+    obs = observation(references, rng)
+    nets = load_networks(artifact, ["classifier"], "32-true", True)
+    policy = FirstNetwork(nets)
+    policy.start(references)
+    logits = nets["classifier"].outputs(obs.current, obs.reference)["mode"]
+    expected = np.exp(logits) / np.exp(logits).sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(policy.probabilities("classifier", obs), expected, atol=1e-6)
+
+
+def test_blend_weighs_the_estimates_and_runs_only_networks_with_weight(artifact: Path) -> None:
+    rng = np.random.default_rng(4)
+    references = rng.integers(0, 256, size=(3, SIZE, SIZE, 3), dtype=np.uint8)
+    obs = observation(references, rng)
+    nets = load_networks(artifact, ["lsd", "other"], "32-true", True)
+    policy = FirstNetwork(nets, calibrate_bias=True)
+    policy.start(references)
+    lsd, other = policy.pose("lsd", obs), policy.pose("other", obs)
+    assert not np.allclose(lsd, other)
+    w = np.array([0.25, 1.0])
+    blended = policy.blend(obs, {"lsd": 1 - w, "other": w})
+    np.testing.assert_allclose(blended, (1 - w[:, None]) * lsd + w[:, None] * other, atol=1e-6)
+
+    rows_seen = []
+    original = nets["lsd"].outputs
+    nets["lsd"].outputs = lambda current, *a, **k: (
+        rows_seen.append(len(current)) or original(current, *a, **k)
+    )
+    switched = policy.blend(obs, {"lsd": np.array([True, False]), "other": np.array([False, True])})
+    assert rows_seen == [1]  # the LSD network ran on its one row only
+    np.testing.assert_allclose(switched, np.stack([lsd[0], other[1]]), atol=1e-6)

@@ -29,6 +29,18 @@ def test_every_method_has_both_recipes_and_takes_what_they_set(method: type[Meth
         assert allowed is None or set(options) <= set(allowed)
 
 
+def test_settings_fit_passes_on_are_allowed_and_its_own_arguments_are_not() -> None:
+    """cnn_switch hands its settings to train_switch_networks: that function's keyword-only
+    arguments are settings; ``classifier``, which cnn_switch passes itself, is not."""
+    cnn_switch = plugins.get("method", "cnn_switch").obj
+    recipes.check_fit_settings(cnn_switch, {"classifier_epochs": 1, "ssd_epochs": 1, "lr": 0.1})
+    with pytest.raises(UsageError, match="cnn_switch takes no fit setting 'classifier'"):
+        recipes.check_fit_settings(cnn_switch, {"classifier": False})
+    lsd_only = plugins.get("method", "lsd_only").obj
+    with pytest.raises(UsageError, match="lsd_only takes no fit setting 'classifier_epochs'"):
+        recipes.check_fit_settings(lsd_only, {"classifier_epochs": 1})
+
+
 def test_the_learned_methods_paper_recipe_is_the_papers_text() -> None:
     for name in ("lsd_only", "comb", "vanilla_switch", "cnn_switch", "implicit_switch"):
         method = plugins.get("method", name).obj

@@ -48,6 +48,7 @@ from vsbench.models.backbone import (
 )
 from vsbench.models.fusion import Fusion
 from vsbench.models.head import Head
+from vsbench.network_policy import Network, NetworkPolicy, fast_precision, load_networks
 from vsbench.notices import notice
 from vsbench.offsets import offset_pose
 from vsbench.profiles import Profile, TrainingSchedule, get_profile
@@ -84,6 +85,7 @@ _LAZY: dict[str, str] = {
     "with_recipe": "vsbench.training.pose_recipes",
     "without_none": "vsbench.training.pose_recipes",
     "train_lsd_then_ssd": "vsbench.training.pose_recipes",
+    "train_switch_networks": "vsbench.training.pose_recipes",
     "combined": "vsbench.training.pose_recipes",
     "JointRegression": "vsbench.training.joint",
     # meta-learning and freezing parts of a model
@@ -134,11 +136,6 @@ _LAZY: dict[str, str] = {
     "start_offsets": "vsbench.servo.runner",
     "photometric_error": "vsbench.servo.metrics",
     "pose_metrics": "vsbench.metrics",
-    # the network policy: trained networks on the optimized inference path
-    "Network": "vsbench.network_policy",
-    "NetworkPolicy": "vsbench.network_policy",
-    "load_networks": "vsbench.network_policy",
-    "fast_precision": "vsbench.network_policy",
     # suite results
     "MetricValue": "vsbench.suites.results",
 }
@@ -161,6 +158,8 @@ __all__ = [
     "Interrupted",
     "Method",
     "Motion",
+    "Network",
+    "NetworkPolicy",
     "Observation",
     "PluginError",
     "Policy",
@@ -178,9 +177,11 @@ __all__ = [
     "atomic_write",
     "content_key",
     "datasets_dir",
+    "fast_precision",
     "find_cached_file",
     "get_profile",
     "hookimpl",
+    "load_networks",
     "load_part",
     "load_weights_file",
     "locked",

@@ -12,7 +12,7 @@ model checkpoints; ``read_artifact`` refuses a folder written by another method.
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -98,6 +98,10 @@ class Method:
     # ``vsbench`` (its defaults) and ``paper`` (as the paper describes it). This default:
     # both empty, for a method with nothing to choose.
     recipes: ClassVar[Mapping[str, Recipe]] = NOTHING_TO_CHOOSE
+    # The function ``fit`` passes its ``**settings`` on to, when not ``vsbench.api.train``
+    # (``train_switch_networks``, say): its keyword-only arguments are settings too, and a
+    # suite cell or recipe that names another setting is refused before anything runs.
+    fit_passes_settings_to: ClassVar[Callable[..., Any] | None] = None
 
     def fit(
         self,

@@ -9,14 +9,14 @@ estimate). Every builtin learned method's policy is built on them, and a plugin'
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from vsbench.errors import UsageError
-from vsbench.geometry import inverse_label
 from vsbench.methods import Estimate, Observation, Policy
 from vsbench.notices import notice
+
+if TYPE_CHECKING:
+    import numpy as np
 
 # A domain classifier's classes: MODE_LSD (0) and MODE_SSD (1).
 MODE_CLASSES = 2
@@ -91,6 +91,7 @@ class Network:
     def _input(self, images: np.ndarray, slot: int) -> Any:
         """uint8 ``(B, H, W, 3)`` images as float ``(B, 3, H, W)`` in [0, 1], channels-last,
         in a buffer kept per shape and slot (no new image tensor each step)."""
+        import numpy as np
         import torch
 
         key = (slot, *images.shape)
@@ -122,6 +123,7 @@ class Network:
         path only) ``2B`` rows: the pairs, then the swapped pairs. ``episodes``: the indices of
         the pairs' episodes in the last ``start``, whose reference features the fast path then
         reuses (``reference`` must be those episodes' reference images)."""
+        import numpy as np
         import torch
 
         if not self.fast:
@@ -145,6 +147,7 @@ class Network:
     def _plain_outputs(self, current: np.ndarray, reference: np.ndarray) -> dict[str, np.ndarray]:
         import contextlib
 
+        import numpy as np
         import torch
 
         from vsbench.models.modules import images_to_input
@@ -210,9 +213,11 @@ class NetworkPolicy(Policy):
         self.calibrate_bias = bool(calibrate_bias)
         self.symmetric = bool(symmetric)
         self.bias: dict[str, np.ndarray] = {}
-        self._described = described
+        self.described = described  # what describe() adds: a subclass's settings
 
     def start(self, references: np.ndarray) -> None:
+        import numpy as np
+
         for net in [*self.networks.values(), *self.auxiliary.values()]:
             net.start(references)
         self.bias = {}
@@ -222,9 +227,17 @@ class NetworkPolicy(Policy):
                 if "pose" in net.heads:
                     self.bias[name] = net.outputs(references, references, episodes)["pose"]
 
-    def outputs(self, name: str, observation: Observation, rows: np.ndarray) -> dict[str, Any]:
-        """Every head of network ``name`` on the active episodes at ``rows``, the pose head
-        corrected as the policy's settings say."""
+    def outputs(
+        self, name: str, observation: Observation, rows: np.ndarray | None = None
+    ) -> dict[str, Any]:
+        """Every head of network ``name`` on the active episodes at ``rows`` (default: all of
+        them), the pose head corrected as the policy's settings say."""
+        import numpy as np
+
+        from vsbench.geometry import inverse_label
+
+        if rows is None:
+            rows = np.arange(len(observation.episodes))
         net = self.networks[name]
         current, reference = observation.current[rows], observation.reference[rows]
         episodes = observation.episodes[rows]
@@ -249,9 +262,35 @@ class NetworkPolicy(Policy):
             pose = 0.5 * (pose + inverse_label(swapped - bias))
         return {**result, "pose": pose}
 
-    def pose(self, name: str, observation: Observation, rows: np.ndarray) -> np.ndarray:
-        """Pose estimates of network ``name`` for the active episodes at ``rows``."""
+    def pose(
+        self, name: str, observation: Observation, rows: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Pose estimates of network ``name`` for the active episodes at ``rows`` (default:
+        all of them)."""
         return self.outputs(name, observation, rows)["pose"]
+
+    def probabilities(self, name: str, observation: Observation) -> np.ndarray:
+        """``(b, classes)``: the softmax of network ``name``'s ``mode`` head for every active
+        episode; column ``MODE_SSD`` is a domain classifier's probability of SSD."""
+        import numpy as np
+
+        logits = self.outputs(name, observation)["mode"]
+        odds = np.exp(logits - logits.max(axis=1, keepdims=True))
+        return odds / odds.sum(axis=1, keepdims=True)
+
+    def blend(self, observation: Observation, weights: dict[str, np.ndarray]) -> np.ndarray:
+        """``(b, 6)``: the sum over networks of ``weights[name][:, None]`` times that network's
+        pose estimate. Each network runs only on the rows where its weight is not zero: a
+        switch's weights of 0 and 1 run one network per episode."""
+        import numpy as np
+
+        pose = np.zeros((len(observation.episodes), 6))
+        for name, weight in weights.items():
+            weight = np.asarray(weight, dtype=np.float64)
+            rows = np.nonzero(weight)[0]
+            if rows.size:
+                pose[rows] += weight[rows, None] * self.pose(name, observation, rows)
+        return pose
 
     def describe(self) -> dict[str, Any]:
         return {
@@ -260,7 +299,7 @@ class NetworkPolicy(Policy):
             "symmetric": self.symmetric,
             "fast": all(net.fast for net in self.networks.values()),
             "precision": sorted({net.precision for net in self.networks.values()}),
-            **self._described,
+            **self.described,
         }
 
     def estimate(self, observation: Observation) -> Estimate:

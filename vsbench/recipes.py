@@ -56,7 +56,8 @@ def get_recipe(method: type[Method], name: str) -> Recipe:
 def fit_settings(method: type[Method]) -> list[str]:
     """The settings ``method.fit`` takes: its own keyword arguments and, where it passes the
     rest on to ``vsbench.api.train`` (a ``**settings`` argument), the training schedule's
-    fields and train's own options."""
+    fields and train's own options, plus the keyword-only arguments of
+    ``method.fit_passes_settings_to`` where it names the function that gets them first."""
     from vsbench.profiles import TrainingSchedule
 
     parameters = list(inspect.signature(method.fit).parameters.values())
@@ -68,6 +69,13 @@ def fit_settings(method: type[Method]) -> list[str]:
     ]
     if not method.datasets or not any(p.kind is p.VAR_KEYWORD for p in parameters):
         return own  # a method that trains nothing passes nothing on to training
+    passed_to = method.fit_passes_settings_to
+    if passed_to is not None:
+        own += [
+            p.name
+            for p in inspect.signature(passed_to).parameters.values()
+            if p.kind is p.KEYWORD_ONLY and p.name not in own
+        ]
     return [*own, *TRAINING_OPTIONS, *(f.name for f in _fields(TrainingSchedule))]
 
 

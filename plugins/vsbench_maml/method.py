@@ -11,7 +11,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from vsbench.api import Method, Profile, Recipe, UsageError
+from vsbench.api import (
+    CORRECTIONS,
+    NO_CORRECTIONS,
+    PAPER_FIT,
+    VSBENCH_FIT,
+    Method,
+    Profile,
+    Recipe,
+    UsageError,
+)
 
 if TYPE_CHECKING:
     from vsbench_maml.policy import MetaSwitchPolicy
@@ -26,26 +35,14 @@ MAML_RECIPES = {
     "vsbench": Recipe(
         "first-order MAML, MSE loss, swapped + zero pairs; bias calibration and the symmetric "
         "estimate on the active pose head",
-        fit={
-            "loss": "mse",
-            "swap_fraction": 0.4,
-            "zero_fraction": 0.1,
-            "first_order": True,
-            "initial_s": "gradients",
-        },
-        policy={"calibrate_bias": True, "symmetric": True},
+        fit={**VSBENCH_FIT, "first_order": True, "initial_s": "gradients"},
+        policy=CORRECTIONS,
     ),
     "paper": Recipe(
         "second-order MAML as the paper's equation, Eq. 1 loss, pairs as rendered, no run-time "
         "corrections",
-        fit={
-            "loss": "eq1",
-            "swap_fraction": 0.0,
-            "zero_fraction": 0.0,
-            "first_order": False,
-            "initial_s": "balanced",
-        },
-        policy={"calibrate_bias": False, "symmetric": False},
+        fit={**PAPER_FIT, "first_order": False, "initial_s": "balanced"},
+        policy=NO_CORRECTIONS,
     ),
 }
 

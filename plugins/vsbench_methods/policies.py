@@ -22,9 +22,8 @@ class SinglePolicy(NetworkPolicy):
     """One pose network in charge throughout (lsd_only, comb); no modes."""
 
     def estimate(self, observation: Observation) -> Estimate:
-        rows = np.arange(len(observation.episodes))
         name = next(iter(self.networks))
-        return Estimate(self.pose(name, observation, rows), np.full(len(rows), NO_MODE))
+        return Estimate(self.pose(name, observation), np.full(len(observation.episodes), NO_MODE))
 
 
 class SwitchPolicy(NetworkPolicy):
@@ -57,10 +56,7 @@ class SwitchPolicy(NetworkPolicy):
         if self.latch:
             use_ssd = use_ssd | self.switched[observation.episodes]
             self.switched[observation.episodes] = use_ssd
-        pose = np.empty((len(use_ssd), 6))
-        for name, rows in (("lsd", np.nonzero(~use_ssd)[0]), ("ssd", np.nonzero(use_ssd)[0])):
-            if rows.size:
-                pose[rows] = self.pose(name, observation, rows)
+        pose = self.blend(observation, {"lsd": ~use_ssd, "ssd": use_ssd})
         return Estimate(pose, np.where(use_ssd, MODE_SSD, MODE_LSD))
 
 
@@ -69,5 +65,5 @@ class ImplicitPolicy(NetworkPolicy):
     domain head's answer is only reported as the mode."""
 
     def estimate(self, observation: Observation) -> Estimate:
-        out = self.outputs("joint", observation, np.arange(len(observation.episodes)))
+        out = self.outputs("joint", observation)
         return Estimate(out["pose"], out["mode"].argmax(axis=1))

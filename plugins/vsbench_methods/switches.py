@@ -21,9 +21,8 @@ from vsbench.api import (
     Profile,
     UsageError,
     combined,
-    train_lsd_then_ssd,
+    train_switch_networks,
     with_recipe,
-    without_none,
 )
 
 if TYPE_CHECKING:
@@ -90,13 +89,19 @@ class VanillaSwitch(Method):
         **settings: Any,
     ) -> Path:
         self.require_data(data)
-        out = Path(out)
-        train_lsd_then_ssd(
-            encoder, data, out, profile, seed, ssd_from_lsd, ssd_epochs, with_recipe(settings)
+        networks = train_switch_networks(
+            encoder,
+            data,
+            Path(out),
+            profile,
+            seed,
+            ssd_from_lsd=ssd_from_lsd,
+            ssd_epochs=ssd_epochs,
+            **settings,
         )
         calibration = calibrate_threshold(data["lsd"], data["ssd"])
         return self.write_artifact(
-            out, {"encoder": encoder, "networks": ["lsd", "ssd"], "calibration": calibration}
+            out, {"encoder": encoder, "networks": networks, "calibration": calibration}
         )
 
     def policy(
@@ -140,6 +145,7 @@ class CnnSwitch(Method):
     name = "cnn_switch"
     recipes = SWITCH_RECIPES
     datasets = ("lsd", "ssd")
+    fit_passes_settings_to = train_switch_networks
 
     def fit(
         self,
@@ -149,43 +155,14 @@ class CnnSwitch(Method):
         profile: Profile,
         encoder: str = DEFAULT_ENCODER,
         seed: int = 0,
-        classifier_weight: float = 1.0,
-        classifier_epochs: int | None = None,
-        classifier_pairs: int | None = None,
-        ssd_from_lsd: bool = True,
-        ssd_epochs: int | None = None,
         **settings: Any,
     ) -> Path:
-        """``classifier_epochs`` and ``classifier_pairs`` (``max_train_pairs``) apply to the
-        classifier alone; ``ssd_epochs`` to the SSD regressor alone."""
-        from vsbench.api import shared_joint_training
-
+        """The settings of ``train_switch_networks``: ``classifier_epochs`` and
+        ``classifier_pairs`` (``max_train_pairs``) apply to the classifier alone,
+        ``ssd_epochs`` to the SSD regressor alone."""
         self.require_data(data)
-        out = Path(out)
-        train_lsd_then_ssd(
-            encoder, data, out, profile, seed, ssd_from_lsd, ssd_epochs, with_recipe(settings)
-        )
-        shared_joint_training(
-            encoder,
-            combined(data["lsd"], data["ssd"]),
-            out / "classifier",
-            profile,
-            seed + 2,
-            with_pose=False,
-            classifier_weight=classifier_weight,
-            **with_recipe(
-                without_none(
-                    {
-                        **settings,
-                        "epochs": classifier_epochs or settings.get("epochs"),
-                        "max_train_pairs": classifier_pairs or settings.get("max_train_pairs"),
-                    }
-                )
-            ),
-        )
-        return self.write_artifact(
-            out, {"encoder": encoder, "networks": ["lsd", "ssd", "classifier"]}
-        )
+        networks = train_switch_networks(encoder, data, Path(out), profile, seed, True, **settings)
+        return self.write_artifact(out, {"encoder": encoder, "networks": networks})
 
     def policy(
         self,

@@ -16,42 +16,70 @@ DATA_SEEDS = {"lsd": 0, "ssd": 1}
 def cmd_fit(args: argparse.Namespace) -> int:
     from vsbench import plugins, recipes
     from vsbench.commands.servo import parse_options
-    from vsbench.offsets import PRESETS
     from vsbench.profiles import get_profile
-    from vsbench.suites import datasets
-    from vsbench.suites.spec import SuiteDataset
 
-    method_cls = plugins.get("method", args.method).obj
+    plugins.get("method", args.method)
     profile = get_profile(args.profile)
     given = parse_options(args.param, flag="--param", example="epochs=2")
     if args.encoder:
         plugins.get("encoder", args.encoder)
         given["encoder"] = args.encoder
-    settings, _ = recipes.resolve(method_cls, args.recipe, given, None)
-    unknown = [role for role in method_cls.datasets if role not in PRESETS]
-    if unknown:
-        raise UsageError(
-            f"method {args.method} trains on '{unknown[0]}' data, which vsbench fit cannot "
-            "make (no offset preset of that name): fit it in a suite with params.data"
-        )
-    data = {}
-    for role in method_cls.datasets:
-        spec = SuiteDataset(
-            scene=args.scene,
-            preset=role,
-            role="train",
-            seed=DATA_SEEDS.get(role, 0),
-            randomization=_randomization(args.randomization),
-        )
-        data[role] = datasets.ensure(spec, profile).path
-    out = Path(args.out)
-    method_cls().fit(data, out, profile=profile, seed=args.seed, **settings)
+    out = fit_method(
+        args.method,
+        Path(args.out),
+        profile,
+        recipe=args.recipe,
+        settings=given,
+        scene=args.scene,
+        randomization=_randomization(args.randomization),
+        seed=args.seed,
+    )
     print(
         f"{args.method} fitted into {out} (profile {profile.name}, recipe "
         f"{args.recipe or recipes.DEFAULT_RECIPE}); servo it with: vsbench servo --method "
         f"{args.method} --checkpoint {out}"
     )
     return 0
+
+
+def fit_method(
+    method: str,
+    out: Path,
+    profile: Any,
+    *,
+    recipe: str | None = None,
+    settings: dict[str, Any] | None = None,
+    scene: str = "tabletop",
+    randomization: dict[str, Any] | None = None,
+    seed: int = 0,
+) -> Path:
+    """Fit ``method`` into the artifact folder ``out`` on the switching suite's training sets
+    at ``profile``'s size (rendered, or reused from the cache), with ``recipe``'s settings and
+    ``settings`` over them. Every setting is checked before anything renders."""
+    from vsbench import plugins, recipes
+    from vsbench.offsets import PRESETS
+    from vsbench.suites import datasets
+    from vsbench.suites.spec import SuiteDataset
+
+    method_cls = plugins.get("method", method).obj
+    resolved, _ = recipes.resolve(method_cls, recipe, dict(settings or {}), None)
+    unknown = [role for role in method_cls.datasets if role not in PRESETS]
+    if unknown:
+        raise UsageError(
+            f"method {method} trains on '{unknown[0]}' data, which vsbench fit cannot "
+            "make (no offset preset of that name): fit it in a suite with params.data"
+        )
+    data = {}
+    for role in method_cls.datasets:
+        spec = SuiteDataset(
+            scene=scene,
+            preset=role,
+            role="train",
+            seed=DATA_SEEDS.get(role, 0),
+            randomization=dict(randomization or {}),
+        )
+        data[role] = datasets.ensure(spec, profile).path
+    return method_cls().fit(data, Path(out), profile=profile, seed=seed, **resolved)
 
 
 def _randomization(text: str | None) -> dict[str, Any]:

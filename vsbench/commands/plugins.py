@@ -71,9 +71,12 @@ def _keywords(
     for name, param in list(inspect.signature(function).parameters.items())[1:]:
         if param.kind not in wanted or name in skip:
             continue
-        default = "" if param.default is param.empty else repr(param.default)
-        params.append({"name": name, "type": _annotation(param), "default": default})
+        params.append({"name": name, "type": _annotation(param), "default": _default(param)})
     return params
+
+
+def _default(param: inspect.Parameter) -> str:
+    return "" if param.default is param.empty else repr(param.default)
 
 
 def _catch_all(function: Any) -> str | None:
@@ -106,9 +109,19 @@ def _method_settings(cls: type) -> dict[str, Any]:
 
     datasets = list(cls.datasets)
     fit_more = _catch_all(cls.fit)
+    fit_settings = _keywords(cls.fit, skip=FIT_SUPPLIED)
+    if fit_more and cls.fit_passes_settings_to is not None:
+        # fit hands these to the function it names (train_switch_networks, say).
+        passed_on = [
+            {"name": name, "type": _annotation(param), "default": _default(param)}
+            for name, param in inspect.signature(cls.fit_passes_settings_to).parameters.items()
+            if param.kind is param.KEYWORD_ONLY
+        ]
+        own = {p["name"] for p in fit_settings}
+        fit_settings += [p for p in passed_on if p["name"] not in own]
     return {
         "datasets": datasets,
-        "fit_settings": _keywords(cls.fit, skip=FIT_SUPPLIED),
+        "fit_settings": fit_settings,
         # Method.fit passes further params.fit keys on to training (fields of the schedule).
         "fit_settings_more": fit_more,
         "training_settings": (

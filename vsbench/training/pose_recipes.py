@@ -84,6 +84,63 @@ def train_lsd_then_ssd(
     )
 
 
+def train_switch_networks(
+    encoder: str,
+    data: dict[str, Path],
+    out: Path,
+    profile: Profile,
+    seed: int,
+    classifier: bool = False,
+    *,
+    ssd_from_lsd: bool = True,
+    ssd_epochs: int | None = None,
+    classifier_weight: float = 1.0,
+    classifier_epochs: int | None = None,
+    classifier_pairs: int | None = None,
+    **settings: Any,
+) -> list[str]:
+    """The networks of a switch under ``out``, with ``settings`` over the ``vsbench`` recipe's
+    training choices: ``lsd/`` and ``ssd/`` (``train_lsd_then_ssd``, seeds ``seed`` and
+    ``seed + 1``) and, with ``classifier``, an LSD/SSD classifier ``classifier/`` trained on
+    LSD + SSD (seed ``seed + 2``; ``classifier_epochs`` and ``classifier_pairs``, its
+    ``max_train_pairs``, apply to it alone). The very networks ``vanilla_switch``
+    (``classifier=False``) and ``cnn_switch`` (``classifier=True``) train for the same
+    arguments, shared with them. Returns the folders' names, as ``method.json`` lists them.
+
+    A method whose ``fit`` passes its ``**settings`` here names this function as its
+    ``fit_passes_settings_to``: the keyword-only arguments are then its settings too."""
+    from vsbench.errors import UsageError
+    from vsbench.training.shared import shared_joint_training
+
+    missing = [role for role in ("lsd", "ssd") if role not in data]
+    if missing:
+        raise UsageError(
+            f"the networks of a switch train on lsd and ssd data; missing: {', '.join(missing)}"
+        )
+    settings = with_recipe(settings)
+    train_lsd_then_ssd(encoder, data, out, profile, seed, ssd_from_lsd, ssd_epochs, settings)
+    if not classifier:
+        return ["lsd", "ssd"]
+    classifier_settings = without_none(
+        {
+            **settings,
+            "epochs": classifier_epochs or settings.get("epochs"),
+            "max_train_pairs": classifier_pairs or settings.get("max_train_pairs"),
+        }
+    )
+    shared_joint_training(
+        encoder,
+        combined(data["lsd"], data["ssd"]),
+        out / "classifier",
+        profile,
+        seed + 2,
+        with_pose=False,
+        classifier_weight=classifier_weight,
+        **classifier_settings,
+    )
+    return ["lsd", "ssd", "classifier"]
+
+
 def combined(lsd: Path, ssd: Path) -> Path:
     """LSD + SSD in one dataset, in the dataset cache (made once per pair of sources)."""
     from vsbench.data.combine import combine_datasets
