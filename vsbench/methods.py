@@ -12,7 +12,7 @@ model checkpoints; ``read_artifact`` refuses a folder written by another method.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -42,6 +42,11 @@ class Observation:
     of the episodes in the batch (stable while episodes drop out). ``photometric``: ``(b,)``
     mean squared intensity difference of the two images (in [0, 1] units). ``step``: the step
     number. ``truth``: ``(b, 6)`` the true label ``[c*t_c, θu]``; only an oracle may read it.
+
+    The scene's geometry, for classical methods: ``intrinsics`` ``(b, 3, 3)``, each episode's
+    pinhole camera matrix K (OpenCV: pixel centres at integer coordinates); and, for a policy
+    whose ``needs_depth`` is true, ``reference_depth`` ``(b, H, W)`` float32, the depth in
+    metres along the optical axis of every pixel of the reference image (``None`` otherwise).
     """
 
     current: np.ndarray
@@ -50,15 +55,29 @@ class Observation:
     photometric: np.ndarray
     step: int
     truth: np.ndarray
+    intrinsics: np.ndarray | None = None
+    reference_depth: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
 class Estimate:
     """A policy's answer: ``pose`` ``(b, 6)`` float64 ``[c*t_c, θu]`` and ``mode`` ``(b,)``
-    int (``MODE_LSD``, ``MODE_SSD`` or ``NO_MODE`` for methods without modes)."""
+    int (``MODE_LSD``, ``MODE_SSD`` or ``NO_MODE`` for methods without modes).
+
+    A policy that commands the camera directly gives ``velocity`` ``(b, 6)`` ``[v, ω]`` in
+    the current camera frame for a gain of 1; the runner then applies ``gain × velocity``
+    under the same limits and time step as the PBVS law, and ``pose`` is not used (pass
+    zeros). ``lost`` ``(b,)`` str: a non-empty reason marks a step on which the policy has no
+    answer for that episode (too few feature matches, say): the camera holds still and the
+    episode counts the step. ``failed`` ``(b,)`` str: a non-empty reason ends that episode (a
+    non-finite step, an image with no gradient), recorded in its result; the others go on.
+    """
 
     pose: np.ndarray
     mode: np.ndarray
+    velocity: np.ndarray | None = None
+    lost: Sequence[str] | None = None
+    failed: Sequence[str] | None = None
 
 
 class Policy:
@@ -70,6 +89,9 @@ class Policy:
     """
 
     image_size: int | None = None
+    # A policy that reads ``Observation.reference_depth`` (a classical method): the runner
+    # renders each reference's depth for it and refuses a scene that cannot render depth.
+    needs_depth: bool = False
 
     def start(self, references: np.ndarray) -> None:
         """Begin ``len(references)`` episodes."""

@@ -18,13 +18,22 @@ ROLES = ("train", "val", "test")
 @dataclass(frozen=True)
 class TrainingSchedule:
     """How long and how to train. Stage 1: ``epochs`` at ``lr``; stage 2: from the best
-    checkpoint so far, ``finetune_epochs`` more at ``finetune_lr`` (the paper: 50 + 20)."""
+    checkpoint so far, ``finetune_epochs`` more at ``finetune_lr`` (the paper: 50 + 20).
+
+    A training that starts from trained weights ramps stage 1's rate up over its first
+    ``warmup_steps`` optimizer steps."""
 
     epochs: int
     finetune_epochs: int
     batch_size: int
     lr: float = 1e-4
     finetune_lr: float = 1e-5
+    # Only for a training that starts from trained weights (train's init_from, which
+    # heads_only needs): the rate rises linearly from lr/N to lr over the first N optimizer
+    # steps. Trainings from scratch or ImageNet weights take none; 0 turns it off. Why: one
+    # Adam step at lr 1e-4 took a trained LSD regressor's validation RL from 0.0051 to 0.076,
+    # a 100-step warm-up kept it at most 0.0055.
+    warmup_steps: int = 100
     weight_decay: float = 4e-5
     loss: str = "mse"
     pretrained: bool = True

@@ -183,6 +183,8 @@ class Scene:
     # of episodes (an arm scene: the paper's real-world range and its 10 episodes).
     servo_scenario = "proximal"
     servo_episodes = 100
+    # Whether ``render_depth`` works: the classical methods need the reference's depth.
+    renders_depth = False
 
     def __init__(
         self, seed: int = 0, randomization: Randomization | str | None = None, size: int = 64
@@ -248,6 +250,12 @@ class Scene:
     def render(self, poses: np.ndarray) -> np.ndarray:
         """Render ``(B, 4, 4)`` camera poses to ``(B, size, size, 3)`` uint8 RGB images."""
         raise NotImplementedError(f"{type(self).__name__}.render")
+
+    def render_depth(self, poses: np.ndarray) -> np.ndarray:
+        """Render ``(B, 4, 4)`` camera poses to ``(B, size, size)`` float32 depth maps: each
+        pixel's depth in metres along the optical axis (z in the camera frame), under the
+        current randomization. A scene that can sets ``renders_depth = True``."""
+        raise UsageError(f"scene {type(self).__name__} cannot render depth (no render_depth)")
 
     def describe(self) -> dict[str, Any]:
         """What a dataset manifest records about the scene (JSON-ready)."""

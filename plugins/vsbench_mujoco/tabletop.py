@@ -303,6 +303,7 @@ class TabletopScene(Scene):
     """
 
     version = "2"
+    renders_depth = True
 
     def __init__(
         self,
@@ -533,6 +534,24 @@ class TabletopScene(Scene):
             renderer.update_scene(self.data, camera=self._camera)
             images[i] = self._degrade(renderer.render(), pose)
         return images
+
+    def render_depth(self, poses: np.ndarray) -> np.ndarray:
+        """``(B, size, size)`` float32: each pixel's depth in metres along the optical axis,
+        without the sensor noise and blur of the colour renders."""
+        import numpy as np
+
+        poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
+        renderer = self._ready_renderer()
+        depths = np.empty((len(poses), self.size, self.size), dtype=np.float32)
+        renderer.enable_depth_rendering()
+        try:
+            for i, pose in enumerate(poses):
+                self._place_camera(pose)
+                renderer.update_scene(self.data, camera=self._camera)
+                depths[i] = renderer.render()
+        finally:
+            renderer.disable_depth_rendering()
+        return depths
 
     def render_target_mask(self, poses: np.ndarray) -> np.ndarray:
         """``(B, size, size)`` bool: the pixels where the brick is seen at each pose.

@@ -37,7 +37,12 @@ def test_json_summary_and_files(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert shown["summary"]["n"] == 2 and "traces" not in shown["episodes"][0]
     stored = json.loads(out.read_text())
     assert len(stored["episodes"][0]["traces"]["pe"]) == 5
-    assert sorted(p.name for p in plots.iterdir()) == ["episode-000.png", "episode-001.png"]
+    assert sorted(p.name for p in plots.iterdir()) == [
+        "convergence-domain.png",
+        "episode-000.png",
+        "episode-001.png",
+    ]
+    assert stored["commands"] == ["pose"]
     assert (plots / "episode-000.png").read_bytes()[:4] == b"\x89PNG"
 
 

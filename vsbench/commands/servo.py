@@ -48,7 +48,7 @@ def parse_options(
 
 def cmd_servo(args: argparse.Namespace) -> int:
     from vsbench.servo.control import ServoSettings
-    from vsbench.servo.plots import plot_run
+    from vsbench.servo.plots import DOMAIN_FILE, plot_convergence_domain, plot_run
     from vsbench.servo.render_pool import default_workers
     from vsbench.servo.runner import servo
 
@@ -72,6 +72,10 @@ def cmd_servo(args: argparse.Namespace) -> int:
 
         check_writable(args.video)  # before the episodes, not after them
         recorder = FrameRecorder(args.video_limit)
+    if args.plots:
+        from vsbench.suites.cache import ensure_writable
+
+        ensure_writable(Path(args.plots), "--plots")  # before the episodes, not after them
     run = servo(
         scene=args.scene,
         method=args.method,
@@ -94,6 +98,9 @@ def cmd_servo(args: argparse.Namespace) -> int:
         write_json_atomic(Path(args.out), run.to_dict(traces=True))
     if args.plots:
         plot_run(run.episodes, args.plots, title=f"{args.method} {name}", limit=args.plot_limit)
+        plot_convergence_domain(
+            {args.method: run.episodes}, Path(args.plots) / DOMAIN_FILE, name, args.method
+        )
     if recorder is not None:
         _write_videos(run, recorder, args.video, title=f"{args.method} {name}")
     if args.json:
@@ -140,6 +147,20 @@ def _print_summary(run: Any, scenario: str) -> None:
             -1,
             f"  blocked   {s['blocked_rate']:.0%} by the arm (episode {blocked[0].index}: "
             f"{blocked[0].blocked_reason})",
+        )
+    failed = [e for e in run.episodes if e.failed]
+    if failed:
+        lines.insert(
+            -1,
+            f"  failed    {s['failure_rate']:.0%} (episode {failed[0].index}: "
+            f"{failed[0].failed_reason})",
+        )
+    lost = [e for e in run.episodes if e.lost_steps]
+    if lost:
+        lines.insert(
+            -1,
+            f"  lost      {s['lost_rate']:.0%} of the steps, in {len(lost)} episodes "
+            f"(episode {lost[0].index}: {lost[0].lost_reason})",
         )
     sys.stdout.write("\n".join(lines) + "\n")
 
@@ -213,8 +234,20 @@ def add_commands(subparsers: Any) -> None:
     servo.add_argument(
         "--option", action="append", metavar="KEY=VALUE", help="a method option, e.g. noise_t=0.01"
     )
-    servo.add_argument("--plots", metavar="DIR", help="write episode figures (PNG) here")
-    servo.add_argument("--plot-limit", type=positive_int("--plot-limit"), default=4)
+    servo.add_argument(
+        "--plots",
+        metavar="DIR",
+        help="write figures (PNG) here: the first --plot-limit episodes' (episode-NNN.png) and "
+        "the run's convergence domain, the converged share by start translation and rotation "
+        "error (convergence-domain.png)",
+    )
+    servo.add_argument(
+        "--plot-limit",
+        metavar="N",
+        type=positive_int("--plot-limit"),
+        default=4,
+        help="episodes with a figure of their own (default 4)",
+    )
     servo.add_argument(
         "--video", metavar="DIR", help="write episode videos here (MP4 with ffmpeg, else GIF)"
     )

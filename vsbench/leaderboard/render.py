@@ -7,13 +7,18 @@ import html
 import io
 import itertools
 import json
+import re
 import unicodedata
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from vsbench.errors import UsageError
 from vsbench.leaderboard import FORMATS  # noqa: F401 (the formats renderers exist for)
 from vsbench.leaderboard.table import ARROWS, Leaderboard, Row
+
+if TYPE_CHECKING:
+    from vsbench.servo.plots import ConvergenceDomain
 
 
 def header_cells(board: Leaderboard) -> list[tuple[str, str, bool]]:
@@ -486,6 +491,53 @@ def to_png(board: Leaderboard, path: Path) -> None:
     plt.close(figure)
 
 
+def convergence_runs(board: Leaderboard) -> dict[str, dict[str, dict]]:
+    """Scenario -> cell -> the start errors and convergence of its episodes, as servo cells
+    store them in their result's provenance (``episodes``); finished rows only, in the
+    board's row order. Rows of other tasks, and servo results stored before cells kept them,
+    have none."""
+    found: dict[str, dict[str, dict]] = {}
+    for row in board.rows:
+        stored = (row.provenance.get("weights") or {}).get("episodes")
+        if row.status != "ok" or not isinstance(stored, dict):
+            continue
+        for scenario, columns in stored.items():
+            found.setdefault(str(scenario), {})[row.cell] = columns
+    return found
+
+
+def convergence_file(board: Leaderboard, scenario: str) -> str:
+    """``NAME-convergence-SCENARIO.png``; a scenario name from a published JSON cannot put
+    the file anywhere but beside the board."""
+    return f"{board.name}-convergence-{re.sub(r'[^A-Za-z0-9_.-]', '_', scenario)}.png"
+
+
+def convergence_domains(board: Leaderboard) -> dict[str, ConvergenceDomain]:
+    """Scenario -> the binned convergence domain of every finished servo row; a one-line
+    UsageError naming the row and scenario whose stored episodes are malformed."""
+    from vsbench.servo.plots import convergence_domain, domain_samples
+
+    domains: dict[str, ConvergenceDomain] = {}
+    for scenario, rows in convergence_runs(board).items():
+        for cell, columns in rows.items():
+            try:
+                if not isinstance(columns, dict):
+                    raise TypeError("not a mapping of start_pe, start_re and converged")
+                domain_samples(columns)
+            except (KeyError, TypeError, ValueError) as exc:
+                raise UsageError(
+                    f"row {cell}: the stored episodes of scenario {scenario} cannot be drawn "
+                    f"({type(exc).__name__}: {exc})"
+                ) from None
+        try:
+            domains[scenario] = convergence_domain(rows)
+        except ValueError as exc:  # no finite start error in any row
+            raise UsageError(
+                f"scenario {scenario}: no convergence domain to draw ({exc})"
+            ) from None
+    return domains
+
+
 TEXT_RENDERERS: dict[str, Callable[[Leaderboard], str]] = {
     "md": to_markdown,
     "csv": to_csv,
@@ -499,17 +551,23 @@ def publish(
     board: Leaderboard, out: Path, formats: list[str], latex_columns: str = "paper"
 ) -> list[Path]:
     """Write ``out/<name>.<format>`` for each format; each file is replaced atomically.
+    ``png`` also writes ``out/<name>-convergence-<scenario>.png`` per scenario that servo rows
+    stored episodes for: every such row's converged share by start error.
 
     Every text is rendered before the first file is written, so a board that cannot be
     rendered (a character LaTeX has no form for, say) replaces none of the published files.
     ``latex_columns`` picks the LaTeX table's columns: ``paper`` or ``all``."""
     from vsbench.atomic import atomic_write, write_text_atomic
+    from vsbench.servo.plots import draw_convergence_domain
 
     texts = {}
+    domains: dict[str, ConvergenceDomain] = {}
     for fmt in formats:
         if fmt == "tex":
             texts[fmt] = to_latex(board, latex_columns)
-        elif fmt != "png":
+        elif fmt == "png":
+            domains = convergence_domains(board)  # malformed episodes: before any file
+        else:
             texts[fmt] = TEXT_RENDERERS[fmt](board)
     out.mkdir(parents=True, exist_ok=True)
     written = []
@@ -517,7 +575,12 @@ def publish(
         target = out / f"{board.name}.{fmt}"
         if fmt == "png":
             atomic_write(target, lambda temp: to_png(board, temp))
+            written.append(target)
+            for scenario, domain in domains.items():
+                title = f"{board.name} ({board.profile})"
+                figure = out / convergence_file(board, scenario)
+                written.append(draw_convergence_domain(domain, figure, scenario, title))
         else:
             write_text_atomic(target, texts[fmt])
-        written.append(target)
+            written.append(target)
     return written

@@ -78,3 +78,14 @@ def control_step(
     v = clip_norm(v, settings.max_linear)
     w = clip_norm(w, settings.max_angular)
     return integrate_twist(poses, v, w, settings.dt), v, w
+
+
+def velocity_step(
+    poses: np.ndarray, velocities: np.ndarray, settings: ServoSettings
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One step for ``(b, 4, 4)`` camera poses from ``(b, 6)`` camera velocities ``[v, ω]``
+    a policy commanded for a gain of 1: scaled by the gain, then the same limits and
+    integration as ``control_step``. Returns ``(new poses, v, ω)``."""
+    v = clip_norm(settings.gain * velocities[:, :3], settings.max_linear)
+    w = clip_norm(settings.gain * velocities[:, 3:], settings.max_angular)
+    return integrate_twist(poses, v, w, settings.dt), v, w

@@ -44,6 +44,12 @@ class Episode:
     diverged: bool = False
     diverged_reason: str = ""
     blocked_reason: str = ""
+    # The policy ended the episode (a non-finite step, an image with no gradient): why.
+    failed_reason: str = ""
+    # Steps on which the policy had no answer (too few feature matches) and the camera held
+    # still, and the first such step's reason.
+    lost_steps: int = 0
+    lost_reason: str = ""
     converged: bool = False
     steps_to_converge: int | None = None
     switch_step: int | None = None
@@ -72,13 +78,20 @@ class Episode:
         return bool(self.blocked_reason)
 
     @property
+    def failed(self) -> bool:
+        """The policy gave up on the episode (``failed_reason`` says why): it ended there."""
+        return bool(self.failed_reason)
+
+    @property
     def steps_run(self) -> int:
         return len(self.pe) - 1
 
     def finish(self, converge_pe: float, converge_re: float) -> None:
         """Fill in convergence and switch step from the traces."""
         inside = (np.asarray(self.pe) < converge_pe) & (np.asarray(self.re) < converge_re)
-        self.converged = bool(inside[-1]) and not self.diverged and not self.blocked
+        self.converged = (
+            bool(inside[-1]) and not self.diverged and not self.blocked and not self.failed
+        )
         self.steps_to_converge = None
         if self.converged:
             outside = np.nonzero(~inside)[0]
@@ -103,6 +116,10 @@ class Episode:
             "diverged_reason": self.diverged_reason,
             "blocked": self.blocked,
             "blocked_reason": self.blocked_reason,
+            "failed": self.failed,
+            "failed_reason": self.failed_reason,
+            "lost_steps": self.lost_steps,
+            "lost_reason": self.lost_reason,
             "steps_run": self.steps_run,
             "steps_to_converge": self.steps_to_converge,
             "switch_step": self.switch_step,
@@ -159,6 +176,13 @@ def summarize(episodes: list[Episode]) -> dict[str, Any]:
         "convergence_rate": len(converged) / n if n else None,
         "divergence_rate": sum(e.diverged for e in episodes) / n if n else None,
         "blocked_rate": sum(e.blocked for e in episodes) / n if n else None,
+        "failure_rate": sum(e.failed for e in episodes) / n if n else None,
+        # The share of all steps run on which the policy was lost (held the camera still).
+        "lost_rate": (
+            sum(e.lost_steps for e in episodes) / max(sum(e.steps_run for e in episodes), 1)
+            if n
+            else None
+        ),
         "closer_rate": sum(e.final_pe < e.start_pe for e in episodes) / n if n else None,
         "median_steps_to_converge": (
             median([e.steps_to_converge for e in converged]) if converged else None

@@ -37,7 +37,7 @@ from vsbench.offsets import (
     sample_start_offsets,
 )
 from vsbench.scenes import Scene
-from vsbench.servo.control import ServoSettings, control_step
+from vsbench.servo.control import ServoSettings, control_step, velocity_step
 from vsbench.servo.metrics import Episode, photometric_error, summarize
 from vsbench.servo.render_pool import Renderer, make_renderer
 
@@ -62,6 +62,9 @@ class ServoRun:
     wall_s: float = 0.0
     steps_per_s: float = 0.0
     starts: str = "uniform"
+    # What the policy commanded: "pose" (estimates through the PBVS law), "velocity" (camera
+    # velocities it computed itself) or both, sorted.
+    commands: list[str] = field(default_factory=list)
 
     def summary(self) -> dict[str, Any]:
         return summarize(self.episodes)
@@ -75,6 +78,7 @@ class ServoRun:
             "starts": self.starts,
             "settings": self.settings.to_dict(),
             "policy": self.policy,
+            "commands": self.commands,
             "scene": self.scene,
             "wall_s": self.wall_s,
             "steps_per_s": self.steps_per_s,
@@ -158,6 +162,11 @@ def run_episodes(
         )
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise UsageError(f"servo seed must be a non-negative integer, got {seed!r}")
+    if getattr(policy, "needs_depth", False) and not getattr(scene, "renders_depth", False):
+        raise UsageError(
+            f"method {method or type(policy).__name__} needs the reference image's depth; "
+            f"scene {type(scene).__name__} cannot render depth (its renders_depth is false)"
+        )
     check_start_distribution(starts)
     ranges = resolve_ranges(scenario)
     renderer = make_renderer(scene, workers, episodes)
@@ -203,6 +212,9 @@ def _run(
     start = scene.start_episodes(offset_pose(goals, offsets))  # each offset from its own goal
     poses = np.array(start.poses, dtype=np.float64)
     references = renderer.render(seeds, reference_poses)
+    intrinsics, depths = reference_geometry(
+        scene, seeds, reference_poses, getattr(policy, "needs_depth", False)
+    )
 
     _, pe, re = _errors(reference_poses, poses)
     runs = [
@@ -211,6 +223,7 @@ def _run(
     ]
     for e, reason in enumerate(start.blocked):
         runs[e].blocked_reason = f"at the start: {reason}" if reason else ""
+    commands: set[str] = set()
     policy.start(references)
     active = np.asarray([e for e in range(episodes) if not runs[e].blocked], dtype=np.int64)
     for step in range(settings.steps):
@@ -224,15 +237,35 @@ def _run(
                 runs[e].images["start"] = current[i]
         truth, _, _ = _errors(reference_poses[active], poses[active])
         photo = photometric_error(current, references[active])
-        estimate = policy.estimate(
-            Observation(current, references[active], active.copy(), photo, step, truth)
+        observation = Observation(
+            current,
+            references[active],
+            active.copy(),
+            photo,
+            step,
+            truth,
+            intrinsics=None if intrinsics is None else intrinsics[active],
+            reference_depth=None if depths is None else depths[active],
         )
-        pose_estimate = np.asarray(estimate.pose, dtype=np.float64).reshape(len(active), 6)
-        finite = np.isfinite(pose_estimate).all(axis=1)
-        safe = np.where(finite[:, None], pose_estimate, 0.0)
-        targets, v, w = control_step(poses[active], safe, settings)
+        estimate = policy.estimate(observation)
+        lost = _reasons(estimate.lost, len(active), "lost")
+        failed = _reasons(estimate.failed, len(active), "failed")
+        if estimate.velocity is None:
+            commands.add("pose")
+            command = np.asarray(estimate.pose, dtype=np.float64).reshape(len(active), 6)
+        else:
+            commands.add("velocity")
+            command = np.asarray(estimate.velocity, dtype=np.float64).reshape(len(active), 6)
+        finite = np.isfinite(command).all(axis=1) | (lost != "") | (failed != "")
+        held = ~np.isfinite(command).all(axis=1) | (lost != "") | (failed != "")
+        safe = np.where(held[:, None], 0.0, command)
+        if estimate.velocity is None:
+            targets, v, w = control_step(poses[active], safe, settings)
+        else:
+            targets, v, w = velocity_step(poses[active], safe, settings)
         motion = scene.move_episodes(active.copy(), targets, settings.dt)
         moved = np.asarray(motion.poses, dtype=np.float64)
+        kind = "pose estimate" if estimate.velocity is None else "velocity"
         _, new_pe, new_re = _errors(reference_poses[active], moved)
         speed = np.linalg.norm(np.concatenate([v, w], axis=1), axis=1)
         keep = []
@@ -242,8 +275,15 @@ def _run(
             run.mode.append(int(estimate.mode[i]))
             if not finite[i]:
                 run.velocity.append(float("nan"))
-                run.diverged, run.diverged_reason = True, f"non-finite pose estimate at step {step}"
+                run.diverged, run.diverged_reason = True, f"non-finite {kind} at step {step}"
                 continue
+            if failed[i]:
+                run.velocity.append(0.0)
+                run.failed_reason = f"{failed[i]} at step {step}"
+                continue
+            if lost[i]:
+                run.lost_steps += 1
+                run.lost_reason = run.lost_reason or f"{lost[i]} (first at step {step})"
             poses[e] = moved[i]
             run.velocity.append(float(speed[i]))
             run.pe.append(float(new_pe[i]))
@@ -285,7 +325,57 @@ def _run(
         scene={"size": scene.size, **scene.describe()},
         wall_s=wall,
         steps_per_s=total_steps / wall if wall > 0 else 0.0,
+        commands=sorted(commands),
     )
+
+
+def reference_geometry(
+    scene: Scene, seeds: list[int], reference_poses: np.ndarray, depth: bool
+) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Each episode's camera matrix ``(B, 3, 3)`` (``None`` for a scene that defines no
+    ``intrinsics``) and, with ``depth``, its reference image's depth map ``(B, H, W)``, under
+    the episode's randomization (rendered here, once)."""
+    has_intrinsics = type(scene).intrinsics is not Scene.intrinsics
+    if not has_intrinsics and depth:
+        raise UsageError(f"scene {type(scene).__name__} defines no intrinsics()")
+    matrices = np.empty((len(seeds), 3, 3)) if has_intrinsics else None
+    depths = np.empty((len(seeds), scene.size, scene.size), dtype=np.float32) if depth else None
+    if matrices is None:
+        return None, None
+    for e, seed in enumerate(seeds):
+        scene.randomize(seed)
+        matrices[e] = check_intrinsics(scene.intrinsics(), scene)
+        if depths is not None:
+            depths[e] = scene.render_depth(reference_poses[e][None])[0]
+    return matrices, depths
+
+
+def check_intrinsics(matrix: Any, scene: Scene) -> np.ndarray:
+    """``matrix`` as a 3×3 pinhole camera matrix for the scene's images, or a one-line error:
+    positive focal lengths and the principal point inside the image."""
+    name = type(scene).__name__
+    try:
+        k = np.asarray(matrix, dtype=np.float64).reshape(3, 3)
+    except (TypeError, ValueError):
+        raise UsageError(f"scene {name}: intrinsics() must be a 3×3 camera matrix") from None
+    fx, fy, cx, cy = k[0, 0], k[1, 1], k[0, 2], k[1, 2]
+    inside = 0 <= cx <= scene.size - 1 and 0 <= cy <= scene.size - 1
+    if not (np.isfinite(k).all() and fx > 0 and fy > 0 and inside):
+        raise UsageError(
+            f"scene {name}: intrinsics fx={fx:g}, fy={fy:g}, cx={cx:g}, cy={cy:g} do not fit "
+            f"its {scene.size}² images (focal lengths > 0, principal point inside the image)"
+        )
+    return k
+
+
+def _reasons(values: Any, n: int, field_name: str) -> np.ndarray:
+    """An estimate's per-episode reasons as ``(n,)`` str ('' for none)."""
+    if values is None:
+        return np.full(n, "", dtype=object)
+    reasons = np.asarray([str(v or "") for v in values], dtype=object)
+    if reasons.shape != (n,):
+        raise UsageError(f"a policy's Estimate.{field_name} must hold one reason per episode")
+    return reasons
 
 
 def load_policy(

@@ -28,6 +28,11 @@ gives the image size, the training schedule, the episodes and the steps. Metrics
 ``_pe_median``, ``_converged`` (convergence rate, with its 95 % bootstrap interval),
 ``_closer`` (the share of episodes that ended closer to the goal than they started) and
 ``_blocked`` (the share an arm could not follow to the end).
+
+Beside the metrics, the result's provenance keeps, per scenario, the start errors and the
+outcome of every episode (``episodes``: ``{scenario: {start_pe, start_re, converged}}``, one
+list each in episode order, m and rad): what a board's convergence-domain figure is drawn
+from, since a board is rendered from stored results alone.
 """
 
 from __future__ import annotations
@@ -41,6 +46,7 @@ from vsbench.errors import UsageError
 from vsbench.suites.results import MetricValue
 
 if TYPE_CHECKING:
+    from vsbench.servo.metrics import Episode
     from vsbench.suites.runner import PreparedCell
     from vsbench.suites.spec import CellSpec
     from vsbench.suites.tasks import Outcome, Stage
@@ -207,6 +213,8 @@ def _scenario_metrics(name: str, summary: dict[str, Any]) -> dict[str, MetricVal
         f"{name}_converged": MetricValue(value=summary["convergence_rate"], n=n, **rate_ci),
         f"{name}_closer": MetricValue(value=summary["closer_rate"], n=n),
         f"{name}_blocked": MetricValue(value=summary["blocked_rate"], n=n),
+        f"{name}_failed": MetricValue(value=summary["failure_rate"], n=n),
+        f"{name}_lost": MetricValue(value=summary["lost_rate"], n=n),
     }
 
 
@@ -259,6 +267,7 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
     metrics = {"size_mb": MetricValue(value=weights_bytes(artifact) / 2**20)}
     starts = params.get("starts", DEFAULT_STARTS)
     runs: dict[str, Any] = {}
+    episodes: dict[str, dict[str, list]] = {}
     for scenario in params.get("scenarios", DEFAULT_SCENARIOS):
         stage(f"servo {scenario}")
         size = policy.image_size or profile.image_size
@@ -279,6 +288,7 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
         plot_run(run.episodes, prepared.folder / "plots" / scenario, cell.id, PLOTTED_EPISODES)
         metrics.update(_scenario_metrics(scenario, run.summary()))
         runs[scenario] = {"wall_s": run.wall_s, "steps_per_s": run.steps_per_s}
+        episodes[scenario] = episode_outcomes(run.episodes)
     provenance = {
         "method": method.name,
         "recipe": {"name": recipe, "fit": fit_settings, "policy": options},
@@ -289,5 +299,16 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
         "servo": settings.to_dict(),
         "starts": starts,
         "runs": runs,
+        "episodes": episodes,
     }
     return metrics, provenance
+
+
+def episode_outcomes(episodes: list[Episode]) -> dict[str, list]:
+    """The start errors (m, rad) and convergence of each episode, a column each: a few kB per
+    scenario, where the full traces (``servo-<scenario>.json``) stay in the cell's folder."""
+    return {
+        "start_pe": [e.start_pe for e in episodes],
+        "start_re": [e.start_re for e in episodes],
+        "converged": [e.converged for e in episodes],
+    }

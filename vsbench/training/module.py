@@ -20,6 +20,10 @@ class PoseRegression(pl.LightningModule):
     Logs ``train_loss`` per epoch and, after each validation pass, ``val_rl``,
     ``val_median_t_m`` and ``val_median_r_rad`` over the whole validation set (gathered
     across processes under DDP).
+
+    ``warmup_steps``: ramp the rate linearly up to ``lr`` over the first that many optimizer
+    steps (``linear_warmup``; 0: none). ``train`` sets it to the schedule's ``warmup_steps``
+    for a training that starts from trained weights and to 0 otherwise.
     """
 
     def __init__(
@@ -31,6 +35,7 @@ class PoseRegression(pl.LightningModule):
         lr: float = 1e-4,
         weight_decay: float = 4e-5,
         head: str = "pose",
+        warmup_steps: int = 0,
     ) -> None:
         super().__init__()
         self.model = model
@@ -40,6 +45,7 @@ class PoseRegression(pl.LightningModule):
         self.lr = lr
         self.weight_decay = weight_decay
         self.head = head
+        self.warmup_steps = warmup_steps
         self._val_predictions: list[torch.Tensor] = []
         self._val_labels: list[torch.Tensor] = []
 
@@ -81,14 +87,33 @@ class PoseRegression(pl.LightningModule):
             # Every process holds the same gathered values, so no further reduction is needed.
             self.log(f"val_{name}", metrics[name], prog_bar=name == "rl", rank_zero_only=False)
 
-    def configure_optimizers(self) -> torch.optim.Optimizer:
+    def configure_optimizers(self) -> torch.optim.Optimizer | dict[str, Any]:
         network = [p for p in self.model.parameters() if p.requires_grad]
         # The loss's own parameters (Eq. 2's ŝᵢ) take no weight decay: see AutoBalanceLoss.
         balance = [p for p in self.loss_fn.parameters() if p.requires_grad]
         groups = [{"params": network}]
         if balance:
             groups.append({"params": balance, "weight_decay": 0.0})
-        return make_adam(groups, lr=self.lr, weight_decay=self.weight_decay)
+        optimizer = make_adam(groups, lr=self.lr, weight_decay=self.weight_decay)
+        if not self.warmup_steps:
+            return optimizer  # no scheduler at all: a training from scratch runs as before
+        warmup = linear_warmup(optimizer, self.warmup_steps)
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": warmup, "interval": "step"}}
+
+
+def linear_warmup(
+    optimizer: torch.optim.Optimizer, steps: int
+) -> torch.optim.lr_scheduler.LambdaLR:
+    """Scales every group's rate by ``(k + 1) / steps`` at optimizer step ``k`` (from 0), and
+    by 1 from step ``steps - 1`` on; step it after every optimizer step.
+
+    Adam's first steps move every weight by about the rate whatever its gradient, which
+    undoes much of what trained weights know; at a fraction of the rate they move little while
+    Adam's moment estimates fill in.
+    """
+    if steps < 1:
+        raise ValueError(f"a warm-up needs at least 1 step (got {steps})")
+    return torch.optim.lr_scheduler.LambdaLR(optimizer, lambda step: min(1.0, (step + 1) / steps))
 
 
 def make_adam(parameters: Any, lr: float, weight_decay: float) -> torch.optim.Optimizer:
@@ -106,7 +131,8 @@ def make_adam(parameters: Any, lr: float, weight_decay: float) -> torch.optim.Op
 
 class BestAndFinetune(pl.Callback):
     """Keeps the weights with the lowest validation RL (in memory, and on disk on rank 0), and
-    at epoch ``finetune_from`` restarts Adam at ``finetune_lr`` from those weights."""
+    at epoch ``finetune_from`` restarts Adam at ``finetune_lr`` from those weights (a warm-up's
+    scheduler, too, takes ``finetune_lr`` as its base rate)."""
 
     def __init__(self, save: Any, finetune_from: int, finetune_lr: float) -> None:
         self.save = save  # save(model, epoch, metrics): writes the checkpoint
@@ -141,6 +167,17 @@ class BestAndFinetune(pl.Callback):
             optimizer.state = defaultdict(dict)
             for group in optimizer.param_groups:
                 group["lr"] = self.finetune_lr
+        for config in trainer.lr_scheduler_configs:
+            # A warm-up sets each rate to its base times the step's factor at every step: on
+            # stage 1's base it would put stage 1's rate back at the next step. A warm-up not
+            # over yet goes on at the stage-2 rate.
+            scheduler = config.scheduler
+            scheduler.base_lrs = [self.finetune_lr] * len(scheduler.base_lrs)
+            if isinstance(scheduler, torch.optim.lr_scheduler.LambdaLR):
+                for group, factor in zip(
+                    scheduler.optimizer.param_groups, scheduler.lr_lambdas, strict=True
+                ):
+                    group["lr"] = self.finetune_lr * factor(scheduler.last_epoch)
 
 
 class Throughput(pl.Callback):

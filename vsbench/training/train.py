@@ -110,6 +110,9 @@ def train(
 
     ``init_from``: a run folder of the same encoder and heads whose weights (input
     normalization included) training starts from, e.g. an LSD regressor fine-tuned on SSD.
+    Such a training ramps its rate up linearly over its first ``warmup_steps`` optimizer steps
+    (a schedule field, 100 by default; 0: none); one from scratch or ImageNet weights does not.
+    ``provenance.warmup_steps`` in ``train.json`` records the steps that ran (0: none).
 
     ``heads_only``: train the heads (a pose head's FC layers) and hold the encoder frozen, as
     the paper fine-tuned its simulation-trained network on 100 real pairs; with ``init_from``.
@@ -121,7 +124,8 @@ def train(
     kept (an epoch without it keeps nothing); the model is ``module.model``, the
     ``PairModel`` passed in, since that is what the checkpoint saves; its optimizers take
     the resolved schedule's ``lr`` and ``weight_decay`` from ``settings``, and the fine-tune
-    stage restarts them at ``finetune_lr`` from the best weights. ``PoseRegression`` and
+    stage restarts them at ``finetune_lr`` from the best weights. A module built on
+    ``PoseRegression`` gets the warm-up: ``train`` sets its ``warmup_steps``. ``PoseRegression`` and
     ``JointRegression`` (both in ``vsbench.api``) are the models to follow.
 
     ``data`` / ``val_data``: dataset folders or dataset objects; without ``val_data`` the
@@ -170,6 +174,10 @@ def train(
             f"epochs must be >= 1, finetune_epochs >= 0 and batch_size >= 1 (got "
             f"{settings.epochs}, {settings.finetune_epochs}, {settings.batch_size})"
         )
+    if not isinstance(settings.warmup_steps, int) or settings.warmup_steps < 0:
+        raise UsageError(f"warmup_steps must be an integer >= 0 (got {settings.warmup_steps!r})")
+    # Only trained weights have something for Adam's first full-rate steps to undo.
+    warmup_steps = settings.warmup_steps if init_from is not None else 0
     pretrained = settings.pretrained if pretrained is None else pretrained
     allow_random_init = (
         settings.allow_random_init if allow_random_init is None else allow_random_init
@@ -210,10 +218,16 @@ def train(
     model = model.to(memory_format=torch.channels_last)
     if make_module is None:
         module = PoseRegression(
-            model, loss=settings.loss, lr=settings.lr, weight_decay=settings.weight_decay
+            model,
+            loss=settings.loss,
+            lr=settings.lr,
+            weight_decay=settings.weight_decay,
+            warmup_steps=warmup_steps,
         )
     else:
         module = make_module(model, settings)
+        if isinstance(module, PoseRegression):
+            module.warmup_steps = warmup_steps
 
     provenance: dict[str, Any] = {
         "model": model.provenance,
@@ -225,6 +239,7 @@ def train(
         "max_train_pairs": max_train_pairs,
         "init_from": None if init_from is None else str(init_from),
         "heads_only": heads_only,
+        "warmup_steps": warmup_steps,
         "data": data_name,
         "val_data": val_name,
         "image_size": image_size(train_set),

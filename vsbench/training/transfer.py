@@ -22,19 +22,28 @@ from vsbench.errors import UsageError
 TRANSFER_EPOCHS = 20
 TRANSFER_BATCH_SIZE = 16
 TRANSFER_LR = 1e-4
+# The heads start trained: their rate ramps up over these first optimizer steps, as every
+# training from trained weights does (``TrainingSchedule.warmup_steps``).
+TRANSFER_WARMUP_STEPS = 100
 
 
 @dataclass(frozen=True)
 class TransferSettings:
     """How the heads are fine-tuned: epochs over the transfer set, batch size, learning rate
-    (no second, lower-rate stage)."""
+    (no second, lower-rate stage) and the optimizer steps of its linear warm-up (0: none)."""
 
     epochs: int = TRANSFER_EPOCHS
     batch_size: int = TRANSFER_BATCH_SIZE
     lr: float = TRANSFER_LR
+    warmup_steps: int = TRANSFER_WARMUP_STEPS
 
     def to_dict(self) -> dict[str, Any]:
-        return {"epochs": self.epochs, "batch_size": self.batch_size, "lr": self.lr}
+        return {
+            "epochs": self.epochs,
+            "batch_size": self.batch_size,
+            "lr": self.lr,
+            "warmup_steps": self.warmup_steps,
+        }
 
 
 def minimum_pairs(batch_size: int, val_fraction: float) -> int:
@@ -124,6 +133,7 @@ def transfer_heads(
             finetune_epochs=0,
             batch_size=settings.batch_size,
             lr=settings.lr,
+            warmup_steps=settings.warmup_steps,
             loss=loss,
         )
         tuned.append(network)

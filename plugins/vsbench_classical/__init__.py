@@ -1,0 +1,17 @@
+"""Builtin plugin: classical visual servoing on the same episodes as the learned methods.
+
+``dvs`` (photometric visual servoing), ``pbvs_features`` (PBVS from feature matches and PnP,
+OpenCV) and ``cnn_dvs`` (lsd_only's CNN far from the goal, DVS near it). It imports only
+``vsbench.api``.
+"""
+
+from vsbench.api import Register, hookimpl
+
+
+@hookimpl
+def register_methods(register: Register) -> None:
+    from vsbench_classical.cnn_dvs import CnnDvs
+    from vsbench_classical.dvs import Dvs
+
+    for method in (Dvs, CnnDvs):
+        register(method.name, method)

@@ -1,0 +1,113 @@
+"""cnn_dvs: lsd_only's network (shared, not retrained) while far, DVS near, latched; it servos
+in closed loop and says why when its options are wrong."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from vsbench import plugins
+from vsbench.api import MODE_LSD, MODE_SSD, Observation, UsageError, get_profile, pbvs_velocity
+from vsbench.data.generate import generate_dataset, make_spec
+from vsbench.servo.control import ServoSettings
+from vsbench.servo.runner import run_episodes
+from vsbench.training.shared import networks_dir
+
+SIZE = 32
+FAST = {"epochs": 1, "finetune_epochs": 0, "batch_size": 8, "pretrained": False}
+
+
+@pytest.fixture(scope="module")
+def fitted(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("VSBENCH_HOME", str(tmp_path_factory.mktemp("home")))
+        lsd = generate_dataset(make_spec(preset="lsd", n=16, size=SIZE, seed=0), progress=False)
+        root = tmp_path_factory.mktemp("artifacts")
+        smoke = get_profile("smoke")
+        out = {}
+        for method in ("cnn_dvs", "lsd_only"):
+            fit = plugins.get("method", method).obj().fit
+            out[method] = fit({"lsd": lsd}, root / method, profile=smoke, seed=0, **FAST)
+        out["networks"] = networks_dir()
+        yield out
+
+
+def test_the_far_expert_is_lsd_only_s_network(fitted: dict[str, Path]) -> None:
+    """One shared training: the same identity and the same weights, trained once."""
+    import torch
+
+    from vsbench.api import load_weights_file
+
+    ours, theirs = (fitted[m] / "lsd" for m in ("cnn_dvs", "lsd_only"))
+    assert len(list(fitted["networks"].iterdir())) == 1
+    a, b = (load_weights_file(run / "best.safetensors") for run in (ours, theirs))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def observation(references: np.ndarray, photometric: list[float], scene: Any) -> Observation:
+    n = len(photometric)
+    return Observation(
+        references[:n][::-1].copy(),  # another episode's reference: far from this one's
+        references[:n],
+        np.arange(n),
+        np.asarray(photometric),
+        0,
+        np.zeros((n, 6)),
+        intrinsics=np.stack([scene.intrinsics()] * n),
+        reference_depth=np.ones((n, SIZE, SIZE), dtype=np.float32),
+    )
+
+
+def test_far_rows_follow_the_cnn_near_rows_dvs_and_near_latches(fitted: dict[str, Path]) -> None:
+    method = plugins.get("method", "cnn_dvs").obj()
+    policy = method.policy(fitted["cnn_dvs"], rule="photometric", near_photometric=0.5)
+    with plugins.get("scene", "tabletop").obj(size=SIZE) as scene:
+        scene.randomize(1)
+        references = scene.render(np.stack([scene.reference_pose()] * 2))
+        policy.start(references)
+        first = policy.estimate(observation(references, [0.1, 0.9], scene))
+        assert first.mode.tolist() == [MODE_SSD, MODE_LSD]
+        # The far row's velocity is the PBVS law on the CNN's estimate, for a gain of 1.
+        far = observation(references, [0.1, 0.9], scene)
+        v, w = pbvs_velocity(policy.pose("lsd", far, np.array([1])), 1.0)
+        assert np.allclose(first.velocity[1], np.concatenate([v, w], axis=1)[0], atol=1e-6)
+        # Episode 0 went near: it stays with DVS though its error now reads far.
+        again = policy.estimate(observation(references, [0.9, 0.9], scene))
+        assert again.mode.tolist() == [MODE_SSD, MODE_LSD]
+
+        unlatched = method.policy(
+            fitted["cnn_dvs"], rule="photometric", near_photometric=0.5, latch=False
+        )
+        unlatched.start(references)
+        unlatched.estimate(observation(references, [0.1, 0.9], scene))
+        later = unlatched.estimate(observation(references, [0.9, 0.9], scene))
+        assert later.mode.tolist() == [MODE_LSD, MODE_LSD]
+
+
+def test_cnn_dvs_servos_in_closed_loop(fitted: dict[str, Path]) -> None:
+    policy = plugins.get("method", "cnn_dvs").obj().policy(fitted["cnn_dvs"], near_t=10.0)
+    with plugins.get("scene", "tabletop").obj(size=SIZE) as scene:
+        run = run_episodes(scene, policy, "proximal", 2, ServoSettings(steps=5), method="cnn_dvs")
+    assert run.commands == ["velocity"] and run.policy["rule"] == "pose"
+    for episode in run.episodes:
+        assert episode.steps_run == 5 and not episode.failed, episode.failed_reason
+        # Within 10 m of the goal by the CNN's estimate: DVS leads from the first step.
+        assert set(episode.mode) == {MODE_SSD}
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"rule": "distance"}, "rule must be one of pose, photometric"),
+        ({"near_t": 0}, "near_t must be a number > 0"),
+        ({"levels": 0}, "levels must be an integer >= 1"),
+    ],
+)
+def test_bad_options_are_one_line(
+    fitted: dict[str, Path], options: dict[str, Any], message: str
+) -> None:
+    with pytest.raises(UsageError, match=message):
+        plugins.get("method", "cnn_dvs").obj().policy(fitted["cnn_dvs"], **options)
