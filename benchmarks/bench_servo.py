@@ -33,6 +33,7 @@ ratio Z`` for lsd_only.
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import os
 import tempfile
@@ -42,7 +43,7 @@ from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-METHODS = ["lsd_only", "comb", "vanilla_switch", "cnn_switch", "implicit_switch"]
+METHODS = ["lsd_only", "comb", "vanilla_switch", "cnn_switch", "implicit_switch", "dvs", "cnn_dvs"]
 NETWORKS = {
     "lsd_only": {"lsd": {"pose": "pose"}},
     "comb": {"comb": {"pose": "pose"}},
@@ -53,6 +54,8 @@ NETWORKS = {
         "classifier": {"mode": "classifier"},
     },
     "implicit_switch": {"joint": {"pose": "pose", "mode": "classifier"}},
+    "dvs": {},  # classical: no networks, one path
+    "cnn_dvs": {"lsd": {"pose": "pose"}},
 }
 ENCODER = "ours_resnet18"
 
@@ -283,14 +286,18 @@ def main() -> None:
                 weights = f"fit ({args.fit})"
             else:
                 artifact, weights = fresh_artifact(method, Path(temp) / method, size), "fresh"
-            policies = {
-                "naive": method_object(method).policy(artifact, fast=False, precision="32-true"),
-                "optimized": method_object(method).policy(artifact, precision=args.precision),
-            }
+            make_policy = method_object(method).policy
+            if "fast" in inspect.signature(make_policy).parameters:
+                policies = {
+                    "naive": make_policy(artifact, fast=False, precision="32-true"),
+                    "optimized": make_policy(artifact, precision=args.precision),
+                }
+            else:  # a method without networks has one path
+                policies = {"optimized": make_policy(artifact)}
             for label, policy in policies.items():
                 servo_loop(scene, policy, 1, min(3, args.steps))  # warm-up, not timed
                 figures = servo_loop(scene, policy, args.episodes, args.steps)
-                precision = ",".join(policy.describe()["precision"])
+                precision = ",".join(policy.describe().get("precision", ["32-true"]))
                 rows.append((method, label, weights, precision, figures))
                 print(
                     f"  {method:16s} {label:9s} {figures['steps_per_s']:7.1f} steps/s",

@@ -10,7 +10,8 @@ description: >-
   position and rotation errors after servoing from proximal and distal start offsets, beside
   the oracle (the true pose) as the baseline.
 # 2: meta_switch; 100 quick episodes; uniform starts, each scenario its own episodes.
-version: 2
+# 3: the classical rows (dvs, pbvs_features, cnn_dvs) on the same episodes; failed and lost.
+version: 3
 primary_metric: proximal_pe
 paper_source: Raj et al. 2020, Tab. switch2 (100 simulated episodes; PE/RE mean, in m/rad)
 
@@ -95,6 +96,41 @@ cells:
     # profile's fine-tune epoch.
     profile_params: {quick: {episodes: 100, fit: {epochs: 2, warm_start_epochs: 4}}}
 
+  # Classical servoing on the same seeded episodes (plugins/vsbench_classical): photometric
+  # visual servoing, PBVS from ORB matches and PnP, and lsd_only's network far from the goal
+  # with DVS near it. They render the reference's depth; dvs and pbvs_features train nothing.
+  - id: dvs
+    task: servo
+    train: lsd
+    val: null
+    test: null
+    params: {method: dvs, scenarios: [proximal, distal]}
+    profile_params: {quick: {episodes: 100}}
+  - id: pbvs_features
+    task: servo
+    train: lsd
+    val: null
+    test: null
+    params: {method: pbvs_features, scenarios: [proximal, distal]}
+    profile_params: {quick: {episodes: 100}}
+  # ORB's patches cover half a 64² image: the same episodes rendered at 224².
+  - id: pbvs_features_224
+    task: servo
+    train: lsd
+    val: null
+    test: null
+    params: {method: pbvs_features, scenarios: [proximal, distal], size: 224}
+    profile_params: {quick: {episodes: 100}}
+  - id: cnn_dvs
+    task: servo
+    encoder: ours_resnet18
+    train: lsd
+    val: null
+    test: null
+    params: {method: cnn_dvs, scenarios: [proximal, distal]}
+    # lsd_only's fit settings: the same LSD regressor, trained once for both.
+    profile_params: {quick: {episodes: 100, fit: {epochs: 4}}}
+
 metrics:
   # MiB (2^20 bytes) of the saved weights (the key keeps version 1's name, which published
   # boards use); the paper's sizes below are its "MB".
@@ -109,6 +145,10 @@ metrics:
   distal_converged: {label: distal converged, direction: up, format: .0f, scale: 100, unit: "%", group: distal, short: converged}
   distal_pe_median: {label: distal median PE, direction: down, format: .3f, unit: m, group: distal, short: median PE}
   distal_closer: {label: distal ended closer, direction: up, format: .0f, scale: 100, unit: "%", group: distal, short: ended closer}
+  proximal_failed: {label: proximal failed, direction: down, format: .0f, scale: 100, unit: "%", group: proximal, short: failed}
+  proximal_lost: {label: proximal steps lost, direction: down, format: .0f, scale: 100, unit: "%", group: proximal, short: lost}
+  distal_failed: {label: distal failed, direction: down, format: .0f, scale: 100, unit: "%", group: distal, short: failed}
+  distal_lost: {label: distal steps lost, direction: down, format: .0f, scale: 100, unit: "%", group: distal, short: lost}
 
 columns:
   - size_mb
@@ -117,11 +157,13 @@ columns:
   - proximal_converged
   - proximal_pe_median
   - proximal_closer
+  - proximal_lost
   - distal_pe
   - distal_re
   - distal_converged
   - distal_pe_median
   - distal_closer
+  - distal_lost
 # The LaTeX table a paper inputs, like the paper's own: PE and RE means under proximal and
 # distal, beside the model size. Four `mean ± std` columns do not fit one column of a
 # two-column page, so it shows means (the other formats keep the spreads); every column comes

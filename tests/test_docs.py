@@ -39,6 +39,7 @@ BUILTIN_PLUGIN_MODULES = (
     "vsbench_backbones",
     "vsbench_methods",
     "vsbench_maml",
+    "vsbench_classical",
     "vsbench_mujoco",
     "vsbench_suites",
 )
@@ -673,6 +674,7 @@ PLUGIN_PACKAGES = (
     "vsbench_backbones",
     "vsbench_methods",
     "vsbench_maml",
+    "vsbench_classical",
     "vsbench_mujoco",
 )
 

@@ -124,6 +124,9 @@ class Method:
     # (``train_switch_networks``, say): its keyword-only arguments are settings too, and a
     # suite cell or recipe that names another setting is refused before anything runs.
     fit_passes_settings_to: ClassVar[Callable[..., Any] | None] = None
+    # A method whose policy reads the reference image's depth (``Policy.needs_depth``): a
+    # suite cell that servos it in a scene that cannot render depth is refused before it runs.
+    needs_depth: ClassVar[bool] = False
 
     def fit(
         self,

@@ -12,6 +12,7 @@ from vsbench.api import Register, hookimpl
 def register_methods(register: Register) -> None:
     from vsbench_classical.cnn_dvs import CnnDvs
     from vsbench_classical.dvs import Dvs
+    from vsbench_classical.features import PbvsFeatures
 
-    for method in (Dvs, CnnDvs):
+    for method in (Dvs, PbvsFeatures, CnnDvs):
         register(method.name, method)

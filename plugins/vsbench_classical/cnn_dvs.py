@@ -113,6 +113,7 @@ class CnnDvs(Method):
     photometric error."""
 
     name = "cnn_dvs"
+    needs_depth = True
     datasets = ("lsd",)
     recipes = POSE_RECIPES
 

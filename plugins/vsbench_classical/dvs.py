@@ -163,6 +163,7 @@ class Dvs(Method):
     reference image's depth from the scene."""
 
     name = "dvs"
+    needs_depth = True
     datasets = ()
     recipes = DVS_RECIPES
 

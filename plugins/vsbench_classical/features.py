@@ -81,6 +81,7 @@ class FeaturePolicy(Policy):
         min_matches: int,
         min_inliers: int,
         min_inlier_share: float,
+        min_spread: float,
         ransac_px: float,
         iterations: int,
         refine: bool,
@@ -95,6 +96,7 @@ class FeaturePolicy(Policy):
         self.min_matches = min_matches
         self.min_inliers = min_inliers
         self.min_inlier_share = min_inlier_share
+        self.min_spread = min_spread
         self.ransac_px = ransac_px
         self.iterations = iterations
         self.refine = refine
@@ -262,6 +264,13 @@ class FeaturePolicy(Policy):
                 f"too few inliers ({len(inliers)} of {len(object_points)} matches, "
                 f"{share:.0%} < {self.min_inlier_share:.0%})"
             )
+        # Inliers bunched on one or two small objects (a bare, blurred table) fit a far-off
+        # pose as well as the true one: PnP is ill-conditioned there.
+        spread = _narrowest_spread(image_points[inliers]) / max(current.shape[:2])
+        if spread < self.min_spread:
+            return None, (
+                f"inliers too clustered (spread {spread:.3f} < {self.min_spread:g} of the image)"
+            )
         if self.refine:
             rvec, tvec = cv2.solvePnPRefineLM(
                 object_points[inliers], image_points[inliers], K, None, rvec, tvec
@@ -283,6 +292,7 @@ class FeaturePolicy(Policy):
             "min_matches": self.min_matches,
             "min_inliers": self.min_inliers,
             "min_inlier_share": self.min_inlier_share,
+            "min_spread": self.min_spread,
             "ransac_px": self.ransac_px,
             "iterations": self.iterations,
             "refine": self.refine,
@@ -291,6 +301,14 @@ class FeaturePolicy(Policy):
             "contrast": self.contrast,
             "upscale": self.upscale,
         }
+
+
+def _narrowest_spread(points: np.ndarray) -> float:
+    """The standard deviation (pixels) of 2-D points along their narrowest direction."""
+    import numpy as np
+
+    centred = points - points.mean(axis=0)
+    return float(np.sqrt(max(np.linalg.eigvalsh(centred.T @ centred / len(points))[0], 0.0)))
 
 
 def _akaze(cv2: Any) -> Any:
@@ -313,6 +331,7 @@ class PbvsFeatures(Method):
     camera holds still for it."""
 
     name = "pbvs_features"
+    needs_depth = True
     datasets = ()
     recipes = {
         "vsbench": Recipe("ORB features, PnP with RANSAC on the reference depth"),
@@ -339,30 +358,34 @@ class PbvsFeatures(Method):
         detector: str = "orb",
         features: int = 1000,
         ratio: float = 0.8,
-        min_matches: int = 12,
-        min_inliers: int = 8,
+        min_matches: int = 8,
+        min_inliers: int = 6,
         min_inlier_share: float = 0.0,
+        min_spread: float = 0.0,
         ransac_px: float = 2.0,
         iterations: int = 200,
         refine: bool = True,
         patch_size: int | None = None,
-        fast_threshold: int = 10,
+        fast_threshold: int = 5,
         contrast: str = "stretch",
         upscale: float = 2.0,
     ) -> FeaturePolicy:
-        """``detector``: orb, akaze (an OpenCV that has it: not 5.x without contrib) or sift;
-        ``features``: the most keypoints kept per image; ``ratio``: Lowe's ratio test on the
-        two nearest descriptors; ``min_matches``: fewer matches (with depth) lose the step;
-        ``ransac_px``: the RANSAC reprojection threshold (pixels of the image as rendered)
-        over ``iterations`` iterations; ``min_inliers``: fewer RANSAC inliers lose the step,
-        and so does an inlier share of the matches below ``min_inlier_share`` (0: off);
-        ``refine``: Levenberg-Marquardt on the inliers after RANSAC.
+        """``detector``: orb, akaze (where the installed OpenCV has it: 5.x only with contrib)
+        or sift; ``features``: the most keypoints kept per image; ``ratio``: Lowe's ratio test
+        on the two nearest descriptors; ``ransac_px``: RANSAC's reprojection threshold (pixels
+        of the image as rendered) over at most ``iterations`` iterations; ``refine``:
+        Levenberg-Marquardt on the inliers after RANSAC.
+
+        A step is lost (the camera holds still) with fewer than ``min_matches`` matches with
+        depth, fewer than ``min_inliers`` RANSAC inliers, an inlier share of the matches below
+        ``min_inlier_share``, or inliers whose spread (standard deviation along their
+        narrowest direction) is below ``min_spread`` of the image side, where PnP is
+        ill-conditioned (0 turns either of these two off).
 
         The images go grey, then ``contrast``: ``stretch`` (min-max to 0-255), ``clahe`` or
-        ``none``; then are enlarged ``upscale`` times (bilinear) for detection. ORB's
-        ``patch_size`` (patch and border side; default 31 px on a 224² or larger detection
-        image, scaled down on smaller ones) and ``fast_threshold`` (FAST's threshold, grey
-        levels)."""
+        ``none``, and are enlarged ``upscale`` times (bilinear) for detection. ``patch_size``:
+        ORB's patch and border side (default: 31 px on a detection image of 224² or more,
+        scaled down on smaller ones); ``fast_threshold``: ORB's FAST threshold (grey levels)."""
         if artifact is not None:
             self.read_artifact(artifact)
         if detector not in DETECTORS:
@@ -388,6 +411,7 @@ class PbvsFeatures(Method):
             min_inlier_share=_check_number(
                 "min_inlier_share", min_inlier_share, 0.0, 1.0, closed=True
             ),
+            min_spread=_check_number("min_spread", min_spread, 0.0, 1.0, closed=True),
             ransac_px=_check_number("ransac_px", ransac_px, 0.0),
             iterations=_check_int("iterations", iterations, 1),
             refine=refine,

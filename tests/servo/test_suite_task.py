@@ -32,7 +32,12 @@ def test_switching_spec_has_the_paper_rows_and_columns() -> None:
         "cnn_switch",
         "implicit_switch",
         "meta_switch",
+        "dvs",
+        "pbvs_features",
+        "pbvs_features_224",
+        "cnn_dvs",
     ]
+    assert spec.all_cells()[ids.index("pbvs_features_224")].params["size"] == 224
     # The paper's 100 episodes per scenario on the quick profile as on the paper one.
     assert all(cell.params_for("quick")["episodes"] == 100 for cell in spec.all_cells())
     assert all("episodes" not in cell.params_for("smoke") for cell in spec.all_cells())
@@ -44,10 +49,11 @@ def test_switching_spec_has_the_paper_rows_and_columns() -> None:
         "distal_pe": 0.031,
         "distal_re": 0.053,
     }
-    # Both scenarios get the same columns: PE, RE, converged, median PE, ended closer.
+    # Both scenarios get the same columns: PE, RE, converged, median PE, ended closer, and the
+    # share of steps a classical method was lost.
     for scenario in ("proximal", "distal"):
         shown = [key.removeprefix(f"{scenario}_") for key in spec.columns if scenario in key]
-        assert shown == ["pe", "re", "converged", "pe_median", "closer"], scenario
+        assert shown == ["pe", "re", "converged", "pe_median", "closer", "lost"], scenario
     assert spec.columns[0] == "size_mb"
     assert all(check_servo(cell) == [] for cell in spec.all_cells())
     comb = spec.all_cells()[2]

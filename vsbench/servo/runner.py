@@ -335,7 +335,10 @@ def reference_geometry(
     """Each episode's camera matrix ``(B, 3, 3)`` (``None`` for a scene that defines no
     ``intrinsics``) and, with ``depth``, its reference image's depth map ``(B, H, W)``, under
     the episode's randomization (rendered here, once)."""
-    has_intrinsics = type(scene).intrinsics is not Scene.intrinsics
+    # The base class's intrinsics() raises; a scene (or a wrapper of one) that defines its own
+    # gives its camera.
+    own = getattr(getattr(scene, "intrinsics", None), "__func__", Scene.intrinsics)
+    has_intrinsics = own is not Scene.intrinsics
     if not has_intrinsics and depth:
         raise UsageError(f"scene {type(scene).__name__} defines no intrinsics()")
     matrices = np.empty((len(seeds), 3, 3)) if has_intrinsics else None

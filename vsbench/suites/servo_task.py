@@ -5,6 +5,9 @@ A servo cell names its method and what it runs on in ``params``:
 - ``method``: a registered method (``oracle``, ``lsd_only``, ...);
 - ``scenarios``: start-offset presets to servo from (default ``[proximal, distal]``);
 - ``episodes``: episodes per scenario (default: the profile's);
+- ``size``: the image side of the servo renders for a method whose policy has no trained
+  size (the classical ones; default the profile's): ``pbvs_features`` at 224² beside the
+  networks' 64², on the same episodes;
 - ``starts``: how start offsets are drawn within each scenario's limits, ``uniform`` (the
   default, the paper's protocol) or ``mixture`` (the datasets' draw, half of it near the goal);
 - ``data``: the training sets the method needs beyond the cell's ``train`` set (which is its
@@ -55,6 +58,7 @@ PARAMS = (
     "method",
     "scenarios",
     "episodes",
+    "size",
     "starts",
     "data",
     "fit",
@@ -135,10 +139,19 @@ def check_servo(cell: CellSpec) -> list[str]:
         for profile in [None, *cell.profile_params]:
             merged = _params(cell, profile)
             recipes.resolve(method, cell.recipe, merged.get("fit"), merged.get("options"))
-            episodes = merged.get("episodes", 1)
-            if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-                raise UsageError(f"params.episodes must be a positive integer, got {episodes!r}")
+            for name in ("episodes", "size"):
+                value = merged.get(name, 1)
+                if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                    raise UsageError(f"params.{name} must be a positive integer, got {value!r}")
         check_policy_options(method, params.get("options", {}))
+        if method.needs_depth:
+            transfer = params.get("transfer")
+            scene_name = transfer["scene"] if isinstance(transfer, dict) else SERVO_SCENE
+            if not getattr(plugins.get("scene", scene_name).obj, "renders_depth", False):
+                raise UsageError(
+                    f"method {params['method']} needs the reference image's depth; scene "
+                    f"{scene_name} cannot render depth"
+                )
         for scenario in params.get("scenarios", DEFAULT_SCENARIOS):
             preset_ranges(scenario)
         check_start_distribution(params.get("starts", DEFAULT_STARTS))
@@ -270,7 +283,7 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
     episodes: dict[str, dict[str, list]] = {}
     for scenario in params.get("scenarios", DEFAULT_SCENARIOS):
         stage(f"servo {scenario}")
-        size = policy.image_size or profile.image_size
+        size = policy.image_size or int(params.get("size", profile.image_size))
         with scene_cls(seed=cell.seed, randomization=randomization, size=size) as scene:
             run = run_episodes(
                 scene,
