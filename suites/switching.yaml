@@ -113,7 +113,8 @@ cells:
     test: null
     params: {method: pbvs_features, scenarios: [proximal, distal]}
     profile_params: {quick: {episodes: 100}}
-  # ORB's patches cover half a 64² image: the same episodes rendered at 224².
+  # Features at 64² are far less accurate than at 224² (docs/classical.md): the same
+  # episodes rendered at 224² too.
   - id: pbvs_features_224
     task: servo
     train: lsd

@@ -149,7 +149,7 @@ class CnnDvs(Method):
         interaction: str = "reference",
         mu: float = 0.01,
         blur: float = 0.0,
-        levels: int = 1,
+        levels: int = 3,
         calibrate_bias: bool = True,
         symmetric: bool = True,
         precision: str = "auto",

@@ -14,7 +14,9 @@ if TYPE_CHECKING:
 INTERACTIONS = ("reference", "current", "mean")
 
 DVS_RECIPES = {
-    "vsbench": Recipe("the interaction matrix at the reference, Levenberg–Marquardt, μ = 0.01"),
+    "vsbench": Recipe(
+        "the interaction matrix at the reference, Levenberg–Marquardt, μ = 0.01, 3 pyramid levels"
+    ),
     "paper": Recipe("not in the paper: as the vsbench recipe"),
 }
 
@@ -35,7 +37,7 @@ class DvsPolicy(Policy):
         interaction: str = "reference",
         mu: float = 0.01,
         blur: float = 0.0,
-        levels: int = 1,
+        levels: int = 3,
         level_ratio: float = 0.05,
         patience: int = 5,
     ) -> None:
@@ -186,7 +188,7 @@ class Dvs(Method):
         interaction: str = "reference",
         mu: float = 0.01,
         blur: float = 0.0,
-        levels: int = 1,
+        levels: int = 3,
         level_ratio: float = 0.05,
         patience: int = 5,
     ) -> DvsPolicy:
@@ -194,7 +196,8 @@ class Dvs(Method):
         episode), ``current`` (the current image's gradients, the reference depth) or
         ``mean`` (of both, as ESM); ``mu``: the Levenberg–Marquardt damping; ``blur``: a
         Gaussian of that many pixels on both images; ``levels``: Gaussian pyramid levels,
-        coarse to fine (1: none), each next level once the error fell below ``level_ratio``
+        coarse to fine (1: the full image only; 3 took 20 distal starts at 64² from 10 % to
+        85 % converged, docs/classical.md), each next level once the error fell below ``level_ratio``
         of its start or stalled for ``patience`` steps."""
         if artifact is not None:
             self.read_artifact(artifact)

@@ -241,16 +241,20 @@ class FeaturePolicy(Policy):
         rays = np.linalg.solve(K, np.column_stack([uv, np.ones(len(uv))]).T).T
         object_points = rays * z[:, None]
         image_points = cur_points[cur_index[valid]]
-        ok, rvec, tvec, inliers = cv2.solvePnPRansac(
-            object_points,
-            image_points,
-            K,
-            None,
-            iterationsCount=self.iterations,
-            reprojectionError=self.ransac_px,
-            confidence=0.999,
-            flags=cv2.SOLVEPNP_EPNP,
-        )
+        try:
+            ok, rvec, tvec, inliers = cv2.solvePnPRansac(
+                object_points,
+                image_points,
+                K,
+                None,
+                iterationsCount=self.iterations,
+                reprojectionError=self.ransac_px,
+                confidence=0.999,
+                flags=cv2.SOLVEPNP_EPNP,
+            )
+        except cv2.error:
+            # A point set OpenCV refuses is, for the servo, one more step without a pose.
+            return None, "PnP found no pose"
         if not ok or rvec is None or inliers is None:
             return None, "PnP found no pose"
         inliers = inliers.ravel()

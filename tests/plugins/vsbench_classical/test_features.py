@@ -1,10 +1,11 @@
 """pbvs_features: PnP on ORB matches against the reference depth, on rendered tabletop pairs.
 
 The thresholds come from measurements (OpenCV 5.1, MuJoCo tabletop, the default options): on
-24 pairs at 224² with 3 cm and 3° offsets the translation error had median 0.8 cm (worst
-3.9 cm) and the rotation error median 0.42° (worst 2°); the six pairs below measured medians
-0.5 cm and 0.22°, worst 1.8 cm and 0.93°. The sensor noise of a render depends on the exact
-camera pose, so the same offsets drawn another way give other errors of that size.
+24 pairs at 224² with 3 cm and 3° offsets the translation error had median 0.92 cm (90 % under
+3.1 cm, worst 10.5 cm) and the rotation error median 0.42° (90 % under 1.6°, worst 5.5°); the
+six pairs below measured medians 0.54 cm and 0.22°, worst 1.2 cm and 0.58°. The sensor noise
+of a render depends on the exact camera pose, so the same offsets drawn another way give
+other errors of that size.
 """
 
 from __future__ import annotations
