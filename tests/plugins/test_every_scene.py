@@ -43,3 +43,21 @@ def test_the_scene_renders_repeats_and_reaches_its_reference(name: str) -> None:
         assert (
             moved.blocked == [""] and np.abs(relative_pose_label(reached, moved.poses)).max() < 0.02
         )
+
+
+@pytest.mark.parametrize("name", _scene_names())
+def test_a_scene_that_renders_depth_gives_metres_along_the_optical_axis(name: str) -> None:
+    scene_cls = plugins.get("scene", name).obj
+    if not scene_cls.renders_depth:
+        pytest.skip(f"scene {name} renders no depth (renders_depth is false)")
+    with scene_cls(seed=3, size=SIZE) as scene:
+        scene.randomize(3)
+        reference = scene.reference_pose()
+        closer = reference.copy()
+        closer[:3, 3] += 0.1 * reference[:3, 2]  # 10 cm along the optical axis
+        depth = scene.render_depth(np.stack([reference, closer]))
+        assert depth.shape == (2, SIZE, SIZE) and depth.dtype == np.float32
+        assert np.isfinite(depth).all() and (depth > 0).all()
+        # The centre pixel sees the same surface from 10 cm nearer.
+        centre = SIZE // 2
+        assert depth[0, centre, centre] - depth[1, centre, centre] == pytest.approx(0.1, abs=0.01)
