@@ -146,6 +146,8 @@ metrics:
   distal_converged: {label: distal converged, direction: up, format: .0f, scale: 100, unit: "%", group: distal, short: converged}
   distal_pe_median: {label: distal median PE, direction: down, format: .3f, unit: m, group: distal, short: median PE}
   distal_closer: {label: distal ended closer, direction: up, format: .0f, scale: 100, unit: "%", group: distal, short: ended closer}
+  # A classical row's failed and lost shares (zero for the learned rows): in every result and
+  # the published JSON, not in the tables, which are as wide as a page allows.
   proximal_failed: {label: proximal failed, direction: down, format: .0f, scale: 100, unit: "%", group: proximal, short: failed}
   proximal_lost: {label: proximal steps lost, direction: down, format: .0f, scale: 100, unit: "%", group: proximal, short: lost}
   distal_failed: {label: distal failed, direction: down, format: .0f, scale: 100, unit: "%", group: distal, short: failed}
@@ -158,13 +160,11 @@ columns:
   - proximal_converged
   - proximal_pe_median
   - proximal_closer
-  - proximal_lost
   - distal_pe
   - distal_re
   - distal_converged
   - distal_pe_median
   - distal_closer
-  - distal_lost
 # The LaTeX table a paper inputs, like the paper's own: PE and RE means under proximal and
 # distal, beside the model size. Four `mean ± std` columns do not fit one column of a
 # two-column page, so it shows means (the other formats keep the spreads); every column comes

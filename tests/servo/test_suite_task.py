@@ -49,11 +49,11 @@ def test_switching_spec_has_the_paper_rows_and_columns() -> None:
         "distal_pe": 0.031,
         "distal_re": 0.053,
     }
-    # Both scenarios get the same columns: PE, RE, converged, median PE, ended closer, and the
-    # share of steps a classical method was lost.
+    # Both scenarios get the same columns: PE, RE, converged, median PE, ended closer.
     for scenario in ("proximal", "distal"):
         shown = [key.removeprefix(f"{scenario}_") for key in spec.columns if scenario in key]
-        assert shown == ["pe", "re", "converged", "pe_median", "closer", "lost"], scenario
+        assert shown == ["pe", "re", "converged", "pe_median", "closer"], scenario
+    assert {"proximal_lost", "proximal_failed", "distal_lost"} <= set(spec.metrics)
     assert spec.columns[0] == "size_mb"
     assert all(check_servo(cell) == [] for cell in spec.all_cells())
     comb = spec.all_cells()[2]
