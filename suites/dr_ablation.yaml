@@ -10,7 +10,8 @@ description: >-
   factor on, or with texture, distractors or lighting fixed; its pose head fine-tuned on 100
   pairs from the UR10e arm scene; final position and rotation errors after servoing the arm
   from the paper's real-world start offsets (50 episodes on quick, the paper's 10 elsewhere).
-version: 1
+# 2: the fine-tune starts with a learning-rate warm-up; cnn_dvs beside `full` on the arm.
+version: 2
 primary_metric: real_pe
 paper_source: Raj et al. 2020, Tab. ablation (10 real-world episodes on a UR10; PE/RE mean ± std, in m/rad)
 
@@ -58,6 +59,16 @@ cells:
     val: null
     test: null
     params: *arm
+    profile_params: *episodes
+  # `full`'s network (the same shared training and the same fine-tune on the arm's 100
+  # pairs) far from the goal, photometric visual servoing near it (plugins/vsbench_classical).
+  - id: full_cnn_dvs
+    task: servo
+    encoder: ours_resnet18
+    train: lsd
+    val: null
+    test: null
+    params: {<<: *arm, method: cnn_dvs}
     profile_params: *episodes
 
 metrics:

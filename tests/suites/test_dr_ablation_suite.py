@@ -20,8 +20,9 @@ def test_each_row_turns_one_factor_off_and_nothing_else() -> None:
 
     spec = load_spec(SUITES / "dr_ablation.yaml")
     cells = {cell.id: cell for cell in spec.all_cells()}
-    assert list(cells) == ["full", "no_texture", "no_distractors", "no_lighting"]
+    assert list(cells) == ["full", "no_texture", "no_distractors", "no_lighting", "full_cnn_dvs"]
     assert all(check_servo(cell) == [] for cell in cells.values())
+    cells.pop("full_cnn_dvs")  # its own test, below
     # Model, recipe, schedule and the arm's side are the same in every row.
     settings = {
         json.dumps([c.encoder, c.recipe, c.seed, _params(c, "quick")], sort_keys=True)
@@ -46,6 +47,20 @@ def test_each_row_turns_one_factor_off_and_nothing_else() -> None:
         for c in cells.values()
     }
     assert len(others) == 1  # the same scene, preset and seed
+
+
+def test_the_hybrid_row_is_full_with_another_method() -> None:
+    """full_cnn_dvs servos with full's training set, fit settings and arm pairs: the shared
+    training and the fine-tune are full's, only the method differs."""
+    from vsbench.suites.servo_task import _params
+
+    spec = load_spec(SUITES / "dr_ablation.yaml")
+    cells = {cell.id: cell for cell in spec.all_cells()}
+    full, hybrid = _params(cells["full"], "quick"), _params(cells["full_cnn_dvs"], "quick")
+    assert (full["method"], hybrid["method"]) == ("lsd_only", "cnn_dvs")
+    assert {**hybrid, "method": "lsd_only"} == full
+    assert cells["full_cnn_dvs"].train == cells["full"].train
+    assert cells["full_cnn_dvs"].encoder == cells["full"].encoder
 
 
 @pytest.mark.parametrize(

@@ -92,3 +92,26 @@ def test_the_command_writes_the_new_artifact_and_says_so(
     assert capsys.readouterr().out.startswith("fine-tuned the heads of lsd on 40 pairs (1 epochs)")
     assert main(["transfer", str(tmp_path), "--data", str(arm_pairs), "--out", str(out)]) == 2
     assert "is not a method artifact" in capsys.readouterr().err
+
+
+def test_the_commands_take_the_warmup_they_are_given(
+    artifact: Path, arm_pairs: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "cold"
+    argv = ["transfer", str(artifact), "--data", str(arm_pairs), "--out", str(out), "--quiet"]
+    assert main([*argv, "--epochs", "1", "--warmup-steps", "0"]) == 0
+    tuned = json.loads((out / "lsd" / "train.json").read_text())["provenance"]
+    assert tuned["warmup_steps"] == 0 and tuned["heads_only"] is True
+    run = tmp_path / "heads"
+    train_argv = ["train", "--encoder", "ours_resnet18", "--data", str(arm_pairs), "--out",
+                  str(run), "--profile", "smoke", "--init-from", str(artifact / "lsd"),
+                  "--heads-only", "--epochs", "1", "--finetune-epochs", "0", "--quiet"]  # fmt: skip
+    assert main([*train_argv, "--warmup-steps", "7"]) == 0
+    assert json.loads((run / "train.json").read_text())["provenance"]["warmup_steps"] == 7
+    capsys.readouterr()
+    for bad in ("-1", "1.5"):
+        assert main([*train_argv, "--warmup-steps", bad]) == 2
+        error = capsys.readouterr().err.strip().splitlines()
+        assert (
+            len(error) == 1 and f"--warmup-steps must be an integer >= 0, got '{bad}'" in error[0]
+        )

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from vsbench.commands.arguments import non_negative_int
 from vsbench.errors import UsageError
 
 
@@ -42,6 +43,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         "lr": args.lr,
         "loss": args.loss,
         "num_workers": args.num_workers,
+        "warmup_steps": args.warmup_steps,
     }
     result = train(
         args.encoder,
@@ -155,6 +157,13 @@ def add_commands(subparsers: Any) -> None:
         help="share of pairs served as (I*, I*) with label 0 (0)",
     )
     train.add_argument("--init-from", help="start from this run folder's weights (same encoder)")
+    train.add_argument(
+        "--warmup-steps",
+        type=non_negative_int("--warmup-steps"),
+        help="with --init-from: optimizer steps over which the rate ramps up linearly to --lr, "
+        "so the first full-rate steps do not undo the trained weights (0: none; default: the "
+        "profile's)",
+    )
     train.add_argument(
         "--heads-only",
         action="store_true",

@@ -5,13 +5,18 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from vsbench.commands.arguments import positive_int
+from vsbench.commands.arguments import non_negative_int, positive_int
 
 
 def cmd_transfer(args: argparse.Namespace) -> int:
     from vsbench.training.transfer import TransferSettings, transfer_heads
 
-    settings = TransferSettings(epochs=args.epochs, batch_size=args.batch_size, lr=args.lr)
+    settings = TransferSettings(
+        epochs=args.epochs,
+        batch_size=args.batch_size,
+        lr=args.lr,
+        warmup_steps=args.warmup_steps,
+    )
     record = transfer_heads(
         args.artifact,
         args.data,
@@ -33,7 +38,12 @@ def cmd_transfer(args: argparse.Namespace) -> int:
 def add_commands(subparsers: Any) -> None:
     """Add the ``transfer`` command to the top-level ``vsbench`` parser."""
     from vsbench.training.precision import PRECISIONS
-    from vsbench.training.transfer import TRANSFER_BATCH_SIZE, TRANSFER_EPOCHS, TRANSFER_LR
+    from vsbench.training.transfer import (
+        TRANSFER_BATCH_SIZE,
+        TRANSFER_EPOCHS,
+        TRANSFER_LR,
+        TRANSFER_WARMUP_STEPS,
+    )
 
     transfer = subparsers.add_parser(
         "transfer",
@@ -58,6 +68,13 @@ def add_commands(subparsers: Any) -> None:
         help=f"({TRANSFER_BATCH_SIZE})",
     )
     transfer.add_argument("--lr", type=float, default=TRANSFER_LR, help=f"({TRANSFER_LR:g})")
+    transfer.add_argument(
+        "--warmup-steps",
+        type=non_negative_int("--warmup-steps"),
+        default=TRANSFER_WARMUP_STEPS,
+        help="optimizer steps over which the rate ramps up linearly to --lr, so the first "
+        f"full-rate steps do not undo the trained heads (0: none; {TRANSFER_WARMUP_STEPS})",
+    )
     transfer.add_argument("--seed", type=int, default=0)
     transfer.add_argument("--precision", default="auto", choices=list(PRECISIONS))
     transfer.add_argument("--quiet", action="store_true", help="no progress bar")
