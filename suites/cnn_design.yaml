@@ -17,7 +17,7 @@ datasets:
 # compare; the train-samples column shows it. VGG16 trains ~5x slower than the others on a CPU
 # and takes most of the suite's time.
 cells:
-  - {id: constant, task: constant}
+  - {id: constant, task: constant, seeds: 1}  # trains nothing: --seeds N leaves it at one
   - {id: single_vgg16, encoder: single_vgg16}
   - {id: siamese_vgg16, encoder: siamese_vgg16}
   - {id: ours_vgg16, encoder: ours_vgg16}

@@ -3,6 +3,6 @@ include: cnn_design.yaml
 name: smoke
 description: The cnn_design suite cut to the constant baseline and ours_resnet18, for tests.
 cells:
-  - {id: constant, task: constant}
+  - {id: constant, task: constant, seeds: 1}  # trains nothing: --seeds N leaves it at one
 matrix:
   encoder: [ours_resnet18]

@@ -13,6 +13,9 @@ description: >-
 # 3: the classical rows (dvs, pbvs_features, cnn_dvs) on the same episodes; failed and lost.
 version: 3
 primary_metric: proximal_pe
+# Beside the converged share by vsbench's rule (PE < 1 cm and RE < 1°), the shares by CNS's
+# (PE < 10 % of the camera's distance, RE < 10°) and by ViT-VS's (both errors down by 90 %).
+success_rules: [vsbench, cns, vitvs]
 paper_source: Raj et al. 2020, Tab. switch2 (100 simulated episodes; PE/RE mean, in m/rad)
 
 datasets:
@@ -22,6 +25,7 @@ datasets:
 cells:
   - id: oracle
     task: servo
+    seeds: 1  # trains nothing: --seeds N leaves it at one
     train: lsd
     val: null
     test: null
@@ -101,6 +105,7 @@ cells:
   # with DVS near it. They render the reference's depth; dvs and pbvs_features train nothing.
   - id: dvs
     task: servo
+    seeds: 1  # trains nothing: --seeds N leaves it at one
     train: lsd
     val: null
     test: null
@@ -108,6 +113,7 @@ cells:
     profile_params: {quick: {episodes: 100}}
   - id: pbvs_features
     task: servo
+    seeds: 1  # trains nothing: --seeds N leaves it at one
     train: lsd
     val: null
     test: null
@@ -117,6 +123,7 @@ cells:
   # episodes rendered at 224² too.
   - id: pbvs_features_224
     task: servo
+    seeds: 1  # trains nothing: --seeds N leaves it at one
     train: lsd
     val: null
     test: null

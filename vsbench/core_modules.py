@@ -95,6 +95,7 @@ ORCHESTRATING: frozenset[str] = frozenset(
         "vsbench.leaderboard",
         "vsbench.leaderboard.publish",
         "vsbench.leaderboard.render",
+        "vsbench.leaderboard.stats",
         "vsbench.leaderboard.table",
         "vsbench.notices",
         "vsbench.plugins",

@@ -157,7 +157,7 @@ class RayExecutor(Executor):
             remote = ray.remote(num_cpus=cpus, num_gpus=gpus)(_run_reserved)
             refs = {remote.remote(run_cell, cell, cpus, gpus): cell for cell in cells}
             for cell in refs.values():
-                report(cell.cell.id, f"queued on ray ({cpus} CPU + {gpus:g} GPU)")
+                report(cell.label, f"queued on ray ({cpus} CPU + {gpus:g} GPU)")
             pending = list(refs)
             while pending:
                 done, pending = ray.wait(pending, num_returns=1)

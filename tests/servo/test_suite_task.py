@@ -230,3 +230,43 @@ def test_paper_table_covers_the_learned_rows_with_consistent_sizes() -> None:
     assert size["comb"] == size["lsd_only"]
     assert size["vanilla_switch"] == pytest.approx(2 * size["lsd_only"])
     assert size["cnn_switch"] > size["vanilla_switch"]
+
+
+def test_a_training_seed_reseeds_the_fit_and_keeps_the_episodes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import functools
+
+    from vsbench import plugins
+    from vsbench.suites.servo_task import run_servo
+    from vsbench.suites.spec import load_spec
+
+    oracle = plugins.get("method", "oracle").obj
+    fit_seeds: list[int] = []
+
+    @functools.wraps(oracle.fit)
+    def recording_fit(self, data, out, *, seed, **settings):  # noqa: ANN001, ANN202
+        fit_seeds.append(seed)
+        return original(self, data, out, seed=seed, **settings)
+
+    original = oracle.fit
+    monkeypatch.setattr(oracle, "fit", recording_fit)
+    cell = load_spec(SUITE).all_cells()[0]
+    provenance = {}
+    for name, seeded in (
+        ("base", cell),
+        ("retrained", cell.model_copy(update={"training_seed": 4})),
+    ):
+        folder = tmp_path / name
+        _, provenance[name] = run_servo(prepared_cell(seeded, folder, {}), lambda _: None)
+        for scenario in ("proximal", "distal"):
+            outcomes = provenance[name]["episodes"][scenario]
+            for column in ("start_pe", "final_pe", "final_re", "failed"):
+                assert outcomes[column] == list(episode_values(folder, scenario, column))
+    assert fit_seeds == [0, 4]
+    for scenario in ("proximal", "distal"):
+        starts = [episode_values(tmp_path / n, scenario, "start_offset") for n in provenance]
+        scenes = [episode_values(tmp_path / n, scenario, "scene_seed") for n in provenance]
+        np.testing.assert_array_equal(starts[0], starts[1])
+        np.testing.assert_array_equal(scenes[0], scenes[1])
+        assert provenance["base"]["runs"][scenario]["scene"]["camera_height"] > 0

@@ -46,6 +46,7 @@ SUITE_PRESENTATION = {
     "paper_source": "another table",
     "latex_columns": ["rl"],
     "latex_spread": False,
+    "success_rules": ["vsbench", "cns"],
 }
 
 
@@ -174,3 +175,17 @@ def test_a_regression_cell_runs_its_encoders_parts_and_no_method() -> None:
     } <= set(modules)
     assert not [m for m in modules if m.startswith(("vsbench_methods", "vsbench_maml"))]
     assert "vsbench_backbones.resnet" not in modules
+
+
+def test_a_training_seed_is_its_own_key_and_none_leaves_the_key_as_it_was() -> None:
+    spec = spec_of("switching")
+    quick = get_profile("quick")
+    cell = next(c for c in spec.all_cells() if c.id == "lsd_only")
+    # A cell without a training seed is dumped as before the field existed.
+    assert "training_seed" not in keys.cell_as_run(cell, quick)
+    retrained = cell.model_copy(update={"training_seed": 1})
+    reseeded = cell.model_copy(update={"seed": 1})
+    as_run = {c.seed: keys.cell_as_run(c, quick) for c in (cell, reseeded)}
+    assert keys.cell_as_run(retrained, quick) == {**as_run[0], "training_seed": 1}
+    configs = [keys.content_key(keys.cell_config(spec, quick, c)) for c in (cell, retrained)]
+    assert len({*configs, keys.content_key(keys.cell_config(spec, quick, reseeded))}) == 3

@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from vsbench.commands.arguments import positive_int
+
 
 def cmd_run(args: argparse.Namespace) -> int:
     from rich.console import Console
@@ -35,6 +37,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         results_root=args.results,
         estimate=args.estimate,
         skip_missing=args.skip_missing,
+        seeds=args.seeds,
     )
     board = table.build(outcome.spec, outcome.profile.name, outcome.results)
     console = Console(width=max(Console().width, 140))
@@ -115,6 +118,13 @@ def add_commands(commands: argparse._SubParsersAction) -> None:
         "--results",
         type=Path,
         help="results root; cells land in ROOT/<suite>/<profile> (default: the vsbench home)",
+    )
+    run.add_argument(
+        "--seeds",
+        type=positive_int("--seeds"),
+        help="independent trainings of every row that does not set its own seeds (default: "
+        "the suite's seeds, 1 where it sets none); each is its own cached cell, and every seed "
+        "of a row servos the same episodes (or is scored on the same test pairs)",
     )
     run.add_argument(
         "--skip-missing",

@@ -142,16 +142,19 @@ def _fill_presentation(path: Path, data: dict) -> list[str]:
 def terminal_table(board: table.Leaderboard):  # -> rich.table.Table
     from rich.table import Table
 
-    from vsbench.leaderboard.render import header_cells, row_texts
+    from vsbench.leaderboard.render import header_cells, lead_columns, lead_texts, row_texts
 
     out = Table(title=f"{board.name} (profile {board.profile})", title_justify="left")
     out.add_column("cell", no_wrap=True)
+    for name in lead_columns(board):
+        out.add_column(name, justify="center")
     for _, title, is_paper in header_cells(board):
         out.add_column(title, justify="right", style="dim" if is_paper else None)
     best = board.best_row(board.primary_metric)
     for row in board.rows:
-        style = "bold" if row.cell == best else ("red" if row.status != "ok" else None)
+        top = board.in_best_group(row) if board.ranked else row.cell == best
+        style = "bold" if top else ("red" if row.status != "ok" else None)
         # An interval on a line of its own under its value keeps the columns narrow.
         texts = [text.replace(" [", "\n[") for text in row_texts(board, row)]
-        out.add_row(row.cell, *texts, style=style)
+        out.add_row(row.cell, *lead_texts(board, row), *texts, style=style)
     return out

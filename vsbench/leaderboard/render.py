@@ -41,6 +41,19 @@ def row_texts(board: Leaderboard, row: Row, plus_minus: str = "±") -> list[str]
     return texts
 
 
+def lead_columns(board: Leaderboard) -> list[str]:
+    """The columns between a row's name and its metrics: its seed count where some row has
+    several, its group where the board is ranked."""
+    return [
+        name for name, shown in (("seeds", board.most_seeds > 1), ("group", board.ranked)) if shown
+    ]
+
+
+def lead_texts(board: Leaderboard, row: Row) -> list[str]:
+    texts = {"seeds": str(row.seeds), "group": row.group or "—"}
+    return [texts[name] for name in lead_columns(board)]
+
+
 def _short(commit: str) -> str:
     """A commit to 12 hex digits, keeping the mark of a tree with uncommitted edits."""
     return commit[:12] + ("-dirty" if commit.endswith("-dirty") else "")
@@ -50,20 +63,34 @@ def _footer(board: Leaderboard) -> str:
     commits = sorted({r.provenance.get("git_commit") or "unknown" for r in board.rows})
     versions = sorted({str(r.provenance.get("versions", {}).get("vsbench")) for r in board.rows})
     source = f" Paper figures: {board.paper_source}." if board.paper_source else ""
+    if board.most_seeds > 1:
+        seeds = (
+            " A row's value is the mean over its training seeds (the seeds column), its interval "
+            "a two-level bootstrap over seeds and episodes."
+        )
+    else:
+        seeds = (
+            " One training seed per row: the intervals cover the sampling of episodes or test "
+            "pairs only, not the randomness of training."
+        )
+    ranking = "".join(f" {note}" for note in (board.rules_note, board.ranking_note) if note)
     return (
         f"Profile `{board.profile}`, {len(board.rows)} cells, vsbench {', '.join(versions)}, "
-        f"commit {', '.join(_short(c) for c in commits)}.{source}"
+        f"commit {', '.join(_short(c) for c in commits)}.{source}{seeds}{ranking}"
     )
 
 
 def to_markdown(board: Leaderboard) -> str:
-    headers = ["cell", *(title for _, title, _ in header_cells(board))]
+    headers = ["cell", *lead_columns(board), *(title for _, title, _ in header_cells(board))]
     lines = [f"# {board.name}", ""]
     if board.description:
         lines += [board.description.strip(), ""]
     lines += ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
     for row in board.rows:
-        lines.append("| " + " | ".join([row.cell, *row_texts(board, row)]) + " |")
+        # The best group in bold, not only the best number: its rows are all the best.
+        name = f"**{row.cell}**" if board.ranked and board.in_best_group(row) else row.cell
+        texts = [name, *lead_texts(board, row), *row_texts(board, row)]
+        lines.append("| " + " | ".join(texts) + " |")
     lines += ["", _footer(board), ""]
     failed = [row for row in board.rows if row.status != "ok"]
     for row in failed:
@@ -74,7 +101,7 @@ def to_markdown(board: Leaderboard) -> str:
 def to_csv(board: Leaderboard) -> str:
     out = io.StringIO()
     writer = csv.writer(out)
-    header = ["cell", "status"]
+    header = ["cell", "status", *lead_columns(board)]
     for key in board.columns:
         header += [key, f"{key}_spread", f"{key}_n"]
         # Interval columns only where some row has one, so a board without stays as it was.
@@ -84,7 +111,7 @@ def to_csv(board: Leaderboard) -> str:
             header.append(f"{key}_paper")
     writer.writerow(header)
     for row in board.rows:
-        line: list[object] = [row.cell, row.status]
+        line: list[object] = [row.cell, row.status, *lead_texts(board, row)]
         for key in board.columns:
             value = row.values.get(key)
             line += [value.value, value.spread, value.n] if value else ["", "", ""]
@@ -107,11 +134,16 @@ def to_json(board: Leaderboard) -> str:
         "columns": board.columns,
         "latex_columns": board.latex_columns,
         "latex_spread": board.latex_spread,
+        "ranking_note": board.ranking_note,
+        "rules_note": board.rules_note,
         "rows": [
             {
                 "cell": row.cell,
                 "status": row.status,
                 "error": row.error,
+                "seeds": row.seeds,
+                "seed_values": row.seed_values,
+                "group": row.group,
                 "metrics": {k: (v.model_dump() if v else None) for k, v in row.values.items()},
                 "paper": row.paper,
                 "provenance": row.provenance,
@@ -280,14 +312,14 @@ def _latex_header(board: Leaderboard, key: str) -> tuple[str, str]:
     return title, unit + LATEX_UNICODE[ARROWS[metric.direction]]
 
 
-def _latex_group_header(board: Leaderboard, keys: list[str]) -> list[str]:
+def _latex_group_header(board: Leaderboard, keys: list[str], lead: int = 0) -> list[str]:
     """The header row of the groups over the metric columns, and its rules: one
     ``\\multicolumn`` and ``\\cmidrule(lr)`` per run of columns of one group. Empty where no
-    column has a group."""
+    column has a group. ``lead``: the columns between the cell names and the metrics."""
     if not any(board.metrics[key].group for key in keys):
         return []
-    cells, rules = [""], []
-    column = 2  # the first metric's column; the cell names are column 1
+    cells, rules = [""] * (1 + lead), []
+    column = 2 + lead  # the first metric's column; the cell names are column 1
     for group, run in itertools.groupby(keys, key=lambda key: board.metrics[key].group):
         run_keys = list(run)
         width = len(run_keys)
@@ -324,6 +356,7 @@ def to_latex(board: Leaderboard, columns: str = "paper") -> str:
     across both. Metrics with a ``group`` share a header over their ``short`` labels. Where
     the paper reports figures for the columns shown, its rows follow ours, below a rule."""
     keys = board.columns_for_latex(columns)
+    lead = [name.capitalize() for name in lead_columns(board)]
     environment = "table*" if columns == "all" else "table"
     name = latex_text(board.name, "leaderboard name")
     paper_rows = [r for r in board.rows if any(r.paper.get(key) is not None for key in keys)]
@@ -342,21 +375,28 @@ def to_latex(board: Leaderboard, columns: str = "paper") -> str:
         rf"\label{{tab:{board.name}}}",
         r"\footnotesize",
         r"\setlength{\tabcolsep}{3pt}",
-        rf"\begin{{tabular}}{{l{'r' * len(keys)}}}",
+        rf"\begin{{tabular}}{{l{'c' * len(lead)}{'r' * len(keys)}}}",
         r"\toprule",
-        *_latex_group_header(board, keys),
-        " & ".join(["Cell", *(_latex_header(board, key)[0] for key in keys)]) + r" \\",
-        " & ".join(["", *(_latex_header(board, key)[1] for key in keys)]) + r" \\",
+        *_latex_group_header(board, keys, len(lead)),
+        " & ".join(["Cell", *lead, *(_latex_header(board, key)[0] for key in keys)]) + r" \\",
+        " & ".join(["", *[""] * len(lead), *(_latex_header(board, key)[1] for key in keys)])
+        + r" \\",
         r"\midrule",
     ]
     for row in board.rows:
         cells = [_latex_cell(board, row, key) for key in keys]
-        lines.append(" & ".join([latex_text(row.cell, "cell id"), *cells]) + r" \\")
+        name = latex_text(row.cell, "cell id")
+        if board.ranked and board.in_best_group(row):
+            name = rf"\textbf{{{name}}}"
+        leading = [latex_text(text, "group") for text in lead_texts(board, row)]
+        lines.append(" & ".join([name, *leading, *cells]) + r" \\")
     if paper_rows:
-        lines += [r"\midrule", rf"\multicolumn{{{len(keys) + 1}}}{{l}}{{\emph{{Paper}}}} \\"]
+        width = len(keys) + len(lead) + 1
+        lines += [r"\midrule", rf"\multicolumn{{{width}}}{{l}}{{\emph{{Paper}}}} \\"]
         for row in paper_rows:
             cells = [_latex_number(board.number(key, row.paper.get(key))) for key in keys]
-            lines.append(" & ".join([latex_text(row.cell, "cell id"), *cells]) + r" \\")
+            blank = [""] * len(lead)
+            lines.append(" & ".join([latex_text(row.cell, "cell id"), *blank, *cells]) + r" \\")
     lines += [r"\bottomrule", r"\end{tabular}", rf"\end{{{environment}}}", ""]
     return "\n".join(lines)
 
@@ -417,12 +457,20 @@ if (wanted) { const th = document.querySelector(`th[data-key="${wanted}"]`); if 
 
 def to_html(board: Leaderboard) -> str:
     heads = ['<th data-key="cell">cell</th>']
+    heads += [f'<th data-key="{name}">{name}</th>' for name in lead_columns(board)]
     for key, title, is_paper in header_cells(board):
         data_key = f"{key}_paper" if is_paper else key
         heads.append(f'<th data-key="{data_key}">{html.escape(title)}</th>')
     body = []
     for row in board.rows:
-        cells = [f'<td data-value="{html.escape(row.cell)}">{html.escape(row.cell)}</td>']
+        name = html.escape(row.cell)
+        if board.ranked and board.in_best_group(row):
+            name = f"<strong>{name}</strong>"
+        cells = [f'<td data-value="{html.escape(row.cell)}">{name}</td>']
+        cells += [
+            f'<td data-value="{html.escape(text)}">{html.escape(text)}</td>'
+            for text in lead_texts(board, row)
+        ]
         texts = row_texts(board, row)
         for (key, _, is_paper), text in zip(header_cells(board), texts, strict=True):
             measured = row.values.get(key)

@@ -7,6 +7,8 @@ import os
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from vsbench.errors import UsageError
 from vsbench.suites.results import CellResult, MetricValue
 from vsbench.suites.spec import MetricSpec, SuiteSpec
@@ -22,6 +24,13 @@ class Row:
     paper: dict[str, float | None]
     error: str | None = None
     provenance: dict[str, Any] = field(default_factory=dict)
+    # The finished trainings the row's values come from, and each one's value per column
+    # (seed order; empty for a one-seed row, whose values are its seed's).
+    seeds: int = 1
+    seed_values: dict[str, list[float | None]] = field(default_factory=dict)
+    # Its letters in the board's ranking: rows that share a letter do not differ
+    # significantly (``vsbench.leaderboard.seeds.ranking``); empty where it is not ranked.
+    group: str = ""
 
 
 @dataclass
@@ -38,11 +47,30 @@ class Leaderboard:
     # show the spread: presentation only, from the suite spec.
     latex_columns: list[str] = field(default_factory=list)
     latex_spread: bool = True
+    # How the rows' groups were found (one sentence; empty: no ranking).
+    ranking_note: str = ""
+    # What the success rules of its converged columns count (one sentence; empty: none).
+    rules_note: str = ""
+
+    @property
+    def ranked(self) -> bool:
+        """Whether the board has a group column."""
+        return any(row.group for row in self.rows)
+
+    @property
+    def most_seeds(self) -> int:
+        return max((row.seeds for row in self.rows), default=1)
+
+    def in_best_group(self, row: Row) -> bool:
+        return "a" in row.group
 
     def columns_for_latex(self, which: str) -> list[str]:
-        """``paper``: the columns a paper shows; ``all``: every column of the board."""
+        """``paper``: the columns a paper shows; ``all``: every column of the board but the
+        success rules' shares, for which a page has no room."""
+        from vsbench.leaderboard.success import is_rule_column
+
         if which == "all":
-            return list(self.columns)
+            return [key for key in self.columns if not is_rule_column(key)]
         if which == "paper":
             return list(self.latex_columns or self.columns)
         raise UsageError(f"--latex-columns: unknown choice {which!r} (allowed: paper, all)")
@@ -102,35 +130,113 @@ class Leaderboard:
 
 
 def build(spec: SuiteSpec, profile: str, results: list[CellResult]) -> Leaderboard:
-    """Rows in the spec's cell order; cells without a result file are left out."""
-    by_cell = {result.cell: result for result in results}
+    """Rows in the spec's cell order; cells without a result file are left out. A row run
+    under several seeds combines its finished ones (``vsbench.leaderboard.seeds``), and the
+    rows are grouped by the primary metric where their episodes allow it."""
+    from vsbench.leaderboard import seeds
+
+    columns, metrics = with_rule_columns(spec)
+    by_cell: dict[str, list[CellResult]] = {}
+    for result in sorted(results, key=lambda r: r.seed_index):
+        by_cell.setdefault(result.cell, []).append(result)
     rows = []
+    finished: dict[str, list[CellResult]] = {}
     for cell in spec.all_cells():
-        result = by_cell.get(cell.id)
-        if result is None:
+        trainings = by_cell.get(cell.id)
+        if not trainings:
             continue
+        ok = [r for r in trainings if r.status == "ok"]
+        shown = ok or trainings[:1]
+        failed = [r for r in trainings if r.status != "ok"]
+        errors = [f"seed {r.seed_index}: {r.error}" for r in failed] if ok else []
+        if ok:
+            finished[cell.id] = ok
         rows.append(
             Row(
                 cell=cell.id,
-                status=result.status,
-                values={key: result.metrics.get(key) for key in spec.columns},
-                paper={key: spec.paper.get(cell.id, {}).get(key) for key in spec.columns},
-                error=result.error,
-                provenance=provenance_of(result),
+                status=shown[0].status,
+                values={key: seeds.combined(shown, key, spec.name) for key in columns},
+                paper={key: spec.paper.get(cell.id, {}).get(key) for key in columns},
+                error="; ".join(errors) or shown[0].error,
+                provenance=provenance_of(shown[0]),
+                seeds=len(shown),
+                seed_values=(
+                    {key: [_value(r, key) for r in shown] for key in columns}
+                    if len(shown) > 1
+                    else {}
+                ),
             )
         )
+    primary = spec.metrics[spec.primary_metric]
+    ranking = seeds.ranking(finished, spec.primary_metric, primary.direction == "up", spec.name)
+    note = ""
+    if ranking is not None:
+        for row in rows:
+            row.group = ranking.letters.get(row.cell, "")
+        unranked = [row.cell for row in rows if not row.group]
+        left_out = (
+            f" Not ranked (no per-episode results): {', '.join(unranked)}." if unranked else ""
+        )
+        note = f"Group: by {primary.label}. {ranking.footer()}{left_out}"
     return Leaderboard(
         name=spec.name,
         description=spec.description,
         profile=profile,
         primary_metric=spec.primary_metric,
-        columns=list(spec.columns),
-        metrics=dict(spec.metrics),
+        columns=columns,
+        metrics=metrics,
         rows=rows,
         paper_source=spec.paper_source,
         latex_columns=list(spec.latex_columns or spec.columns),
         latex_spread=spec.latex_spread,
+        ranking_note=note,
+        rules_note=rules_note(spec) if len(columns) > len(spec.columns) else "",
     )
+
+
+def with_rule_columns(spec: SuiteSpec) -> tuple[list[str], dict[str, MetricSpec]]:
+    """The board's columns and metrics: the suite's, with a converged-share column per success
+    rule it names beside each scenario's own (``vsbench.leaderboard.success``)."""
+    from vsbench.leaderboard.success import column
+
+    columns, metrics = [], dict(spec.metrics)
+    for key in spec.columns:
+        columns.append(key)
+        scenario = key.removesuffix("_converged")
+        if scenario == key:
+            continue
+        base = spec.metrics[key]
+        for rule in spec.success_rules:
+            if rule == "vsbench":
+                continue
+            ruled = column(scenario, rule)
+            columns.append(ruled)
+            metrics[ruled] = base.model_copy(
+                update={
+                    "label": f"{base.label} ({rule})",
+                    "short": f"{base.short or base.label} ({rule})",
+                }
+            )
+    return columns, metrics
+
+
+def rules_note(spec: SuiteSpec) -> str:
+    """One sentence on what each success rule of the board counts as converged."""
+    from vsbench.leaderboard.success import RULES
+
+    shown = dict.fromkeys(["vsbench", *spec.success_rules])
+    rules = "; ".join(f"{rule}, {RULES[rule]}" for rule in shown)
+    return f"Converged, by the rule in brackets (none: vsbench): {rules}."
+
+
+def _value(result: CellResult, key: str) -> float | None:
+    from vsbench.leaderboard.seeds import unit_values
+
+    measured = result.metrics.get(key)
+    if measured is not None:
+        return measured.value
+    units = unit_values(result, key)  # a column the board computes from the episodes
+    return None if units is None else float(np.mean(units[0]))
 
 
 def from_json(data: dict[str, Any]) -> Leaderboard:
@@ -148,6 +254,9 @@ def from_json(data: dict[str, Any]) -> Leaderboard:
             paper=dict(row.get("paper") or {}),
             error=row.get("error"),
             provenance=dict(row.get("provenance") or {}),
+            seeds=int(row.get("seeds", 1)),
+            seed_values=dict(row.get("seed_values") or {}),
+            group=str(row.get("group") or ""),
         )
         for row in data["rows"]
     ]
@@ -163,6 +272,8 @@ def from_json(data: dict[str, Any]) -> Leaderboard:
         paper_source=data.get("paper_source", ""),
         latex_columns=list(data.get("latex_columns") or columns),
         latex_spread=bool(data.get("latex_spread", True)),
+        ranking_note=str(data.get("ranking_note") or ""),
+        rules_note=str(data.get("rules_note") or ""),
     )
 
 

@@ -155,7 +155,7 @@ class _SuiteLookup:
     run saved beside its results (``results/<suite>/<profile>/suite.json``)."""
 
     specs: dict[tuple[str, str], Any] = field(default_factory=dict)
-    identities: dict[tuple[str, str], dict[str, Any] | str] = field(default_factory=dict)
+    identities: dict[tuple[str, str, int], dict[str, Any] | str] = field(default_factory=dict)
 
     def spec(self, suite: str, profile: str) -> Any:
         from vsbench.suites.runner import find_suite, suite_files
@@ -172,12 +172,13 @@ class _SuiteLookup:
             self.specs[(suite, profile)] = spec
         return self.specs[(suite, profile)]
 
-    def cell_identities(self, suite: str, profile: str) -> dict[str, Any] | str:
-        """Cell id -> current identity, or why none can be computed."""
+    def cell_identities(self, suite: str, profile: str, seeds: int = 1) -> dict[str, Any] | str:
+        """Run label -> current identity (``SeedRun.label``; every row's first ``seeds``
+        trainings, or fewer where a row sets its own count), or why none can be computed."""
         from vsbench.profiles import PROFILES
         from vsbench.suites.runner import cell_identities
 
-        if (suite, profile) not in self.identities:
+        if (suite, profile, seeds) not in self.identities:
             try:
                 spec = self.spec(suite, profile)
                 if spec is None:
@@ -185,11 +186,12 @@ class _SuiteLookup:
                 elif profile not in PROFILES:
                     found = f"profile {profile} no longer exists"
                 else:
-                    found = cell_identities(spec, PROFILES[profile])
+                    runs = spec.seed_runs(max(seeds, spec.seeds))
+                    found = cell_identities(spec, PROFILES[profile], runs)
             except VsbenchError as exc:
                 found = f"{UNKNOWN}: {exc}"
-            self.identities[(suite, profile)] = found
-        return self.identities[(suite, profile)]
+            self.identities[(suite, profile, seeds)] = found
+        return self.identities[(suite, profile, seeds)]
 
 
 def cell_state(folder: Path, suites: _SuiteLookup) -> tuple[str, str, str, list[str]]:
@@ -197,17 +199,21 @@ def cell_state(folder: Path, suites: _SuiteLookup) -> tuple[str, str, str, list[
     result = _read_json(folder / "result.json")
     if result is None:
         return PARTIAL, "not finished", "?", []
-    what = f"{result.get('suite')}/{result.get('profile')}/{result.get('cell')}"
+    index = int(result.get("seed_index") or 0)
+    label = str(result.get("cell")) + (f".seed{index}" if index else "")
+    what = f"{result.get('suite')}/{result.get('profile')}/{label}"
     networks = list(result.get("networks") or [])
     stored = result.get("identity")
     if not stored:
         return STALE, "computed before code identities", what, networks
-    current = suites.cell_identities(str(result.get("suite")), str(result.get("profile")))
+    current = suites.cell_identities(
+        str(result.get("suite")), str(result.get("profile")), index + 1
+    )
     if isinstance(current, str):
         if current.startswith(UNKNOWN):
             return UNKNOWN, current.removeprefix(f"{UNKNOWN}: "), what, networks
         return STALE, current, what, networks
-    mine = current.get(str(result.get("cell")))
+    mine = current.get(label)
     if mine is None:
         return STALE, "its suite has no such cell now", what, networks
     if mine != stored:

@@ -27,7 +27,7 @@ import os
 import statistics
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -339,24 +339,26 @@ def _existing_hash(dataset: SuiteDataset, profile: Profile) -> str | None:
     return content_key(manifest["shards"]) if manifest.get("complete") else None
 
 
-def cached_cells(spec: SuiteSpec, profile: Profile) -> set[str]:
-    """The cells whose result the run will reuse: their data is rendered and a result is
-    stored under their key. (A cell whose data is not rendered yet counts as not cached: its
-    key depends on the data's bytes.)"""
+def cached_cells(spec: SuiteSpec, profile: Profile, seeds: int | None = None) -> set[str]:
+    """The runs (labels: cell ids, ``<cell>.seed<k>``) whose result the run will reuse: their
+    data is rendered and a result is stored under their key. (A run whose data is not rendered
+    yet counts as not cached: its key depends on the data's bytes.)"""
     from vsbench.suites import cache, keys
     from vsbench.suites.runner import cell_identities
 
     hashes = {name: _existing_hash(d, profile) for name, d in spec.datasets.items()}
-    identities = cell_identities(spec, profile)
+    runs = spec.seed_runs(seeds)
+    identities = cell_identities(spec, profile, runs)
     found = set()
-    for cell in spec.all_cells():
+    for run in runs:
+        cell = run.cell
         roles = {r: getattr(cell, r) for r in ("train", "val", "test") if getattr(cell, r)}
         data = {role: hashes.get(name) for role, name in roles.items()}
         if any(h is None for h in data.values()):
             continue
-        key = keys.cell_key(identities[cell.id], data)
+        key = keys.cell_key(identities[run.label], data)
         if (cache.cells_dir() / key / "result.json").exists():
-            found.add(cell.id)
+            found.add(run.label)
     return found
 
 
@@ -497,6 +499,8 @@ def _servo_work(
         "fit": fit,
         "train": train.model_dump() if train is not None else None,
         "data": params.get("data", {}),
+        # Each seed of a row trains its own networks.
+        "seed": cell.seed if cell.training_seed is None else cell.training_seed,
     }
     work = CellWork(
         cell=cell.id,
@@ -515,24 +519,26 @@ def _servo_work(
     return work, specs
 
 
-def plan_run(spec: SuiteSpec, profile: Profile) -> RunPlan:
-    """What a run of ``spec`` under ``profile`` will do, from what the cache holds now."""
+def plan_run(spec: SuiteSpec, profile: Profile, seeds: int | None = None) -> RunPlan:
+    """What a run of ``spec`` under ``profile`` will do, from what the cache holds now: every
+    seed of every row (``seeds`` as ``run_suite`` takes it)."""
     from vsbench.suites.datasets import generation_spec
 
-    cached = cached_cells(spec, profile)
+    cached = cached_cells(spec, profile, seeds)
     cells: list[CellWork] = []
     render_specs: dict[str, Any] = {}
-    for cell in spec.all_cells():
+    for run in spec.seed_runs(seeds):
+        cell, done = run.cell, run.label in cached
         if cell.task == "regression":
-            cells.append(_regression_work(spec, profile, cell, cell.id in cached))
+            work = _regression_work(spec, profile, cell, done)
         elif cell.task == "servo":
-            work, specs = _servo_work(spec, profile, cell, cell.id in cached)
-            cells.append(work)
+            work, specs = _servo_work(spec, profile, cell, done)
             if not work.cached:
                 for key, gen in specs.items():
                     render_specs.setdefault(key, gen)
         else:
-            cells.append(CellWork(cell=cell.id, task=cell.task, cached=cell.id in cached))
+            work = CellWork(cell=cell.id, task=cell.task, cached=done)
+        cells.append(replace(work, cell=run.label))
     data = []
     used = {name for c in spec.all_cells() for name in (c.train, c.val, c.test) if name}
     for name, dataset in spec.datasets.items():
@@ -698,13 +704,16 @@ def measure(
 
 
 def estimate_run(
-    spec: SuiteSpec, profile: Profile, status: Callable[[str], None] | None = None
+    spec: SuiteSpec,
+    profile: Profile,
+    status: Callable[[str], None] | None = None,
+    seeds: int | None = None,
 ) -> RunEstimate:
     """Plan the run, time what it needs on this machine, and estimate its seconds."""
     from vsbench.hardware import cpu_sample, cpus_busy_elsewhere
 
     started, before = time.perf_counter(), cpu_sample()
-    plan = plan_run(spec, profile)
+    plan = plan_run(spec, profile, seeds)
     rates, measured = measure(plan, profile, status)
     estimate = estimate_seconds(plan, rates)
     after = cpu_sample()

@@ -37,11 +37,15 @@ PRESENTATION: dict[str, tuple[str, ...]] = {
         "paper_source",
         "latex_columns",
         "latex_spread",
+        "success_rules",
     ),
 }
 
 # SuiteSpec fields that reach a key through each cell rather than as the suite's own.
 PER_CELL = ("cells", "matrix", "datasets")
+# How many trainings of a row run, which is not what one of them computes: seed 0 of a row
+# keeps its key whatever the count (each other seed's ``training_seed`` is in its own key).
+COUNTS = ("seeds",)
 
 ROLES = ("train", "val", "test")
 
@@ -57,7 +61,7 @@ def profile_identity(profile: Profile) -> dict[str, Any]:
 def suite_identity(spec: SuiteSpec) -> dict[str, Any]:
     """The suite's own fields that a cell's result depends on (its name and version)."""
     fields = spec.model_dump(mode="json")
-    for name in (*PRESENTATION["suite"], *PER_CELL):
+    for name in (*PRESENTATION["suite"], *PER_CELL, *COUNTS):
         fields.pop(name)
     return fields
 
@@ -67,6 +71,10 @@ def cell_as_run(cell: CellSpec, profile: Profile) -> dict[str, Any]:
     no other profile's (a change to the paper profile's params leaves quick cells alone)."""
     fields = cell.model_dump(mode="json")
     fields.pop("profile_params")
+    for name in COUNTS:
+        fields.pop(name)
+    if fields["training_seed"] is None:  # the keys of cells from before the field
+        fields.pop("training_seed")
     fields["params"] = cell.params_for(profile.name)
     return fields
 

@@ -46,7 +46,7 @@ def run_regression(prepared: PreparedCell, stage: Stage) -> Outcome:
         run,
         schedule=prepared.profile.training,
         val_data=prepared.datasets.get("val"),
-        seed=cell.seed,
+        seed=cell.seed if cell.training_seed is None else cell.training_seed,
         loss=cell.loss,
         progress=stage,
         **params,

@@ -70,6 +70,9 @@ class CellResult(BaseModel):
     suite: str
     suite_version: int
     cell: str
+    # Which training of the row (``vsbench.suites.spec.SeedRun``): 0, the one a one-seed run
+    # computes, in every result from before seeds existed.
+    seed_index: int = 0
     profile: str
     status: Literal["ok", "failed"]
     error: str | None = None
@@ -103,8 +106,9 @@ def read_result(path: Path) -> CellResult:
 
 
 def load_results(folder: Path) -> list[CellResult]:
-    """Every cell result in a folder (one ``<cell>.json`` each), sorted by cell id."""
+    """Every cell result in a folder (``<cell>.json``, and ``<cell>.seed<k>.json`` for a row's
+    other trainings), sorted by cell id, then seed."""
     if not folder.is_dir():
         raise UsageError(f"no results folder {folder} (run the suite first: vsbench suite run ...)")
     files = [p for p in folder.glob("*.json") if p.name != "suite.json"]
-    return sorted((read_result(p) for p in files), key=lambda r: r.cell)
+    return sorted((read_result(p) for p in files), key=lambda r: (r.cell, r.seed_index))

@@ -17,7 +17,7 @@ from vsbench.errors import UsageError
 from vsbench.profiles import Profile, get_profile
 from vsbench.suites import cache, keys
 from vsbench.suites.results import CellResult, read_result, write_result
-from vsbench.suites.spec import CellSpec, SuiteSpec, load_spec
+from vsbench.suites.spec import CellSpec, SeedRun, SuiteSpec, load_spec
 
 if TYPE_CHECKING:
     from vsbench.training.progress import TrainProgress
@@ -41,6 +41,12 @@ class PreparedCell:
     config: dict[str, Any]
     git_commit: str | None = None  # taken when the run started, before anything could change
     identity: dict[str, Any] = field(default_factory=dict)  # vsbench.suites.keys.cell_identity
+    seed_index: int = 0  # which training of its row (``SeedRun.index``)
+
+    @property
+    def label(self) -> str:
+        """The run's name in results and messages (``SeedRun.label``)."""
+        return SeedRun(self.cell.id, self.seed_index, self.cell).label
 
 
 @dataclass
@@ -153,9 +159,12 @@ def without_cells(spec: SuiteSpec, skipped: set[str]) -> SuiteSpec:
     return SuiteSpec.model_validate({**spec.model_dump(), "cells": kept, "matrix": None})
 
 
-def cell_identities(spec: SuiteSpec, profile: Profile) -> dict[str, dict[str, Any]]:
-    """Cell id -> identity (``vsbench.suites.keys``) of every cell; computed before anything
-    runs, so that a module whose code cannot be read stops the run at once, in one line."""
+def cell_identities(
+    spec: SuiteSpec, profile: Profile, runs: list[SeedRun] | None = None
+) -> dict[str, dict[str, Any]]:
+    """Run label -> identity (``vsbench.suites.keys``) of every run (default: the suite's
+    ``seed_runs()``; with one seed a label is the cell's id); computed before anything runs,
+    so that a module whose code cannot be read stops the run at once, in one line."""
     from vsbench.suites import datasets
 
     dataset_keys = {
@@ -163,10 +172,11 @@ def cell_identities(spec: SuiteSpec, profile: Profile) -> dict[str, dict[str, An
         for name, dataset in spec.datasets.items()
     }
     identities = {}
-    for cell in spec.all_cells():
+    for run in spec.seed_runs() if runs is None else runs:
+        cell = run.cell
         roles = {r: getattr(cell, r) for r in ("train", "val", "test") if getattr(cell, r)}
         keys_by_role = {role: dataset_keys[name] for role, name in roles.items()}
-        identities[cell.id] = keys.cell_identity(spec, profile, cell, keys_by_role)
+        identities[run.label] = keys.cell_identity(spec, profile, cell, keys_by_role)
     return identities
 
 
@@ -184,6 +194,7 @@ def execute_cell(prepared: PreparedCell, report: Report) -> CellResult:
         "suite": prepared.suite,
         "suite_version": prepared.suite_version,
         "cell": prepared.cell.id,
+        "seed_index": prepared.seed_index,
         "profile": prepared.profile.name,
         "config": prepared.config,
         "identity": prepared.identity,
@@ -196,9 +207,7 @@ def execute_cell(prepared: PreparedCell, report: Report) -> CellResult:
         try:
             prepared.folder.mkdir(parents=True, exist_ok=True)
             with recording() as networks:
-                metrics, weights = tasks.run(
-                    prepared, lambda stage: report(prepared.cell.id, stage)
-                )
+                metrics, weights = tasks.run(prepared, lambda stage: report(prepared.label, stage))
             status, error = "ok", None
         except Exception as exc:  # a failing cell must not stop the others
             interrupts.raise_if_received()  # what an interrupt broke did not fail
@@ -258,6 +267,7 @@ def run_suite(
     display: Any = None,
     estimate: bool = True,
     skip_missing: bool = False,
+    seeds: int | None = None,
 ) -> SuiteOutcome:
     """Run a suite; finished cells are reused from the cache and a killed run resumes.
 
@@ -269,6 +279,9 @@ def run_suite(
     run before anything runs, naming the plugins its stored result was computed with;
     ``skip_missing`` runs the other cells instead (``SuiteOutcome.skipped`` says why each was
     left out).
+
+    ``seeds``: trainings of every row that does not set its own ``seeds`` (default: the
+    suite's); each is its own cached cell, ``<row>.seed<k>`` in results and messages.
 
     A SIGINT or SIGTERM (inside ``vsbench.interrupts.raise_on_signals``, as on the command
     line) raises ``Interrupted`` naming the cells it stopped; they have no result, so the next
@@ -303,14 +316,15 @@ def run_suite(
             else ""
         )
         raise UsageError("; ".join(problems) + hint)
-    identities = cell_identities(spec, profile)
+    runs = spec.seed_runs(seeds)
+    identities = cell_identities(spec, profile, runs)
     cache.ensure_writable(home, "vsbench home")
     folder = cache.ensure_writable(results_folder(root, spec.name, profile.name), "results")
     # The whole spec, skipped cells included: what ``vsbench cache`` reads the suite from.
     write_json_atomic(folder / "suite.json", full_spec.model_dump(mode="json"))
 
     jobs_at_once = jobs if executor_name == "local" else 1
-    display = display or Display(spec.name, profile.name, len(spec.all_cells()), jobs=jobs_at_once)
+    display = display or Display(spec.name, profile.name, len(runs), jobs=jobs_at_once)
     outcome = SuiteOutcome(spec, profile, folder, skipped=missing)
     running: dict[str, str] = {}  # what runs now, for the message of an interrupt
 
@@ -328,7 +342,7 @@ def run_suite(
 
             running["estimate"] = "the run's time was being estimated"
             try:
-                estimated = estimate_run(spec, profile, status=display.status)
+                estimated = estimate_run(spec, profile, status=display.status, seeds=seeds)
             except Exception as exc:  # an estimate that fails must not stop the run
                 interrupts.raise_if_received()
                 display.status("")
@@ -346,8 +360,9 @@ def run_suite(
         display.finished_data()
         running.clear()
         pending = []
-        for cell in spec.all_cells():
-            identity = identities[cell.id]
+        for run in runs:
+            cell, label = run.cell, run.label
+            identity = identities[label]
             config = identity["config"]
             roles = {r: getattr(cell, r) for r in ("train", "val", "test") if getattr(cell, r)}
             data_hashes = {role: ready[name].data_hash for role, name in roles.items()}
@@ -356,10 +371,10 @@ def run_suite(
             finished = cell_folder / "result.json"
             if finished.exists():
                 result = read_result(finished)
-                write_result(folder / f"{cell.id}.json", result)
+                write_result(folder / f"{label}.json", result)
                 outcome.results.append(result)
-                outcome.reused.append(cell.id)
-                display.finished(cell.id, result.status, reused=True)
+                outcome.reused.append(label)
+                display.finished(label, result.status, reused=True)
                 continue
             datasets_by_role = {role: ready[name].path for role, name in roles.items()}
             pending.append(
@@ -374,6 +389,7 @@ def run_suite(
                     config,
                     commit,
                     identity,
+                    run.index,
                 )
             )
         # Only what was asked for: an executor written for ``cls(jobs, address)`` still works.
@@ -381,13 +397,13 @@ def run_suite(
         asked = {name: value for name, value in resources.items() if value is not None}
         executor = executor_entry.obj(jobs=jobs, address=address, **asked)
         for prepared, result in executor.run(pending, execute_cell, report):
-            running.pop(prepared.cell.id, None)
+            running.pop(prepared.label, None)
             if result.status == "ok":
                 write_result(prepared.folder / "result.json", result)
-            write_result(folder / f"{prepared.cell.id}.json", result)
+            write_result(folder / f"{prepared.label}.json", result)
             outcome.results.append(result)
-            display.finished(prepared.cell.id, result.status)
+            display.finished(prepared.label, result.status)
     order = {cell.id: i for i, cell in enumerate(spec.all_cells())}
-    outcome.results.sort(key=lambda r: order[r.cell])
+    outcome.results.sort(key=lambda r: (r.seed_index, order[r.cell]))
     outcome.wall_time_s = time.perf_counter() - started
     return outcome

@@ -32,10 +32,15 @@ gives the image size, the training schedule, the episodes and the steps. Metrics
 ``_closer`` (the share of episodes that ended closer to the goal than they started) and
 ``_blocked`` (the share an arm could not follow to the end).
 
-Beside the metrics, the result's provenance keeps, per scenario, the start errors and the
-outcome of every episode (``episodes``: ``{scenario: {start_pe, start_re, converged}}``, one
-list each in episode order, m and rad): what a board's convergence-domain figure is drawn
-from, since a board is rendered from stored results alone.
+Beside the metrics, the result's provenance keeps, per scenario, the start and final errors
+and the outcome of every episode (``episodes``: ``{scenario: {start_pe, start_re, final_pe,
+final_re, converged, failed}}``, one list each in episode order, m and rad), and the scene's
+description (``runs.<scenario>.scene``): what a board's convergence-domain figure and its
+episode-by-episode comparisons are drawn from, since a board is rendered from stored results.
+
+The cell's ``seed`` seeds its scene and episodes; its training (fit and transfer) takes
+``training_seed`` where the cell has one, so a row trained under several seeds servos the same
+episodes.
 """
 
 from __future__ import annotations
@@ -255,11 +260,12 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
     )
     if cell.encoder:
         fit_settings["encoder"] = cell.encoder
+    training_seed = cell.seed if cell.training_seed is None else cell.training_seed
     method.fit(
         _training_data(prepared, method, params),
         artifact,
         profile=profile,
-        seed=cell.seed,
+        seed=training_seed,
         **fit_settings,
     )
     transfer = None
@@ -273,7 +279,7 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
         fitted, artifact = artifact, prepared.folder / "transferred"
         if artifact.exists():
             shutil.rmtree(artifact)
-        transfer = transfer_heads(fitted, pairs, artifact, settings=plan[1], seed=cell.seed)
+        transfer = transfer_heads(fitted, pairs, artifact, settings=plan[1], seed=training_seed)
     policy = method.policy(artifact, **options)
     scene_name, randomization = servo_scene(prepared, params)
     scene_cls = plugins.get("scene", scene_name).obj
@@ -297,10 +303,15 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
                 workers=default_workers(),
                 starts=starts,
             )
-        write_json_atomic(prepared.folder / f"servo-{scenario}.json", run.to_dict(traces=True))
+        record = run.to_dict(traces=True)
+        write_json_atomic(prepared.folder / f"servo-{scenario}.json", record)
         plot_run(run.episodes, prepared.folder / "plots" / scenario, cell.id, PLOTTED_EPISODES)
         metrics.update(_scenario_metrics(scenario, run.summary()))
-        runs[scenario] = {"wall_s": run.wall_s, "steps_per_s": run.steps_per_s}
+        runs[scenario] = {
+            "wall_s": run.wall_s,
+            "steps_per_s": run.steps_per_s,
+            "scene": record["scene"],
+        }
         episodes[scenario] = episode_outcomes(run.episodes)
     provenance = {
         "method": method.name,
@@ -318,10 +329,14 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
 
 
 def episode_outcomes(episodes: list[Episode]) -> dict[str, list]:
-    """The start errors (m, rad) and convergence of each episode, a column each: a few kB per
-    scenario, where the full traces (``servo-<scenario>.json``) stay in the cell's folder."""
+    """The start and final errors (m, rad), convergence and failure of each episode, a column
+    each: a few kB per scenario, where the full traces (``servo-<scenario>.json``) stay in the
+    cell's folder. Boards compare rows episode by episode from these."""
     return {
         "start_pe": [e.start_pe for e in episodes],
         "start_re": [e.start_re for e in episodes],
+        "final_pe": [e.final_pe for e in episodes],
+        "final_re": [e.final_re for e in episodes],
         "converged": [e.converged for e in episodes],
+        "failed": [e.failed for e in episodes],
     }

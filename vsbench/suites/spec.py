@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import types
 import typing
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -28,6 +29,14 @@ class SuiteDataset(Strict):
     randomization: dict[str, Any] = Field(default_factory=dict)
 
 
+def _seed_count(value: object) -> object:
+    """``seeds`` is a count of trainings: a positive integer written as one (not 2.5, not
+    true), or None where a cell takes the suite's."""
+    if value is not None and (type(value) is not int or value < 1):
+        raise ValueError("must be a positive integer, the trainings per row")
+    return value
+
+
 class CellSpec(Strict):
     """One row of the leaderboard: what to train and evaluate, and on which data."""
 
@@ -41,6 +50,13 @@ class CellSpec(Strict):
     val: str | None = "val"
     test: str | None = "test"  # servo cells score in closed loop and need none
     seed: int = 0
+    # The seed of the cell's training (its fit and fine-tunes) where it is not ``seed``, which
+    # also seeds the scene and the servo episodes: so trainings of one row under other seeds
+    # servo the same episodes. None (the default) leaves the cell's key as it was without it.
+    training_seed: int | None = None
+    # Independent trainings of this row (None: the suite's ``seeds``); a row that trains
+    # nothing (a classical method, the oracle) needs one.
+    seeds: int | None = None
     params: dict[str, Any] = Field(default_factory=dict)
     # Per profile, params laid over ``params``: a cost the profile cannot afford for this cell.
     profile_params: dict[str, dict[str, Any]] = Field(default_factory=dict)
@@ -49,12 +65,30 @@ class CellSpec(Strict):
         """The cell's params under ``profile``."""
         return {**self.params, **self.profile_params.get(profile, {})}
 
+    _seeds = field_validator("seeds", mode="before")(_seed_count)
+
     @field_validator("id")
     @classmethod
     def _snake_case(cls, value: str) -> str:
         if not value.replace("_", "").isalnum() or value.lower() != value:
             raise ValueError("cell ids are lowercase letters, digits and underscores")
         return value
+
+
+@dataclass(frozen=True)
+class SeedRun:
+    """One training of a row. Index 0 is the row's cell itself, the very cell a one-seed run
+    computes (the same key); index k > 0 is that cell with ``training_seed`` its seed + k, so
+    it trains anew and servos the same episodes (or is scored on the same test pairs)."""
+
+    row: str
+    index: int
+    cell: CellSpec
+
+    @property
+    def label(self) -> str:
+        """The run's name in results and messages: the row's id, ``<row>.seed<k>`` for k > 0."""
+        return self.row if self.index == 0 else f"{self.row}.seed{self.index}"
 
 
 class MatrixSpec(Strict):
@@ -99,6 +133,23 @@ class SuiteSpec(Strict):
     # rest with ``--latex-columns all``), and whether its cells show ``mean ± spread``.
     latex_columns: list[str] | None = None
     latex_spread: bool = True
+    # Independent trainings of every row that does not set its own ``seeds``.
+    seeds: int = 1
+    # Presentation only: the success rules a servo board shows a converged share for, beside
+    # the scenario's own (``vsbench.leaderboard.success``).
+    success_rules: list[str] = Field(default_factory=lambda: ["vsbench"])
+
+    _seeds = field_validator("seeds", mode="before")(_seed_count)
+
+    @field_validator("success_rules")
+    @classmethod
+    def _known_rules(cls, rules: list[str]) -> list[str]:
+        from vsbench.leaderboard.success import RULES
+
+        unknown = [rule for rule in rules if rule not in RULES]
+        if unknown:
+            raise ValueError(f"unknown success rule {unknown[0]!r} (allowed: {', '.join(RULES)})")
+        return rules
 
     @model_validator(mode="after")
     def _consistent(self) -> SuiteSpec:
@@ -145,6 +196,26 @@ class SuiteSpec(Strict):
                     )
                 )
         return cells
+
+    def seed_runs(self, seeds: int | None = None) -> list[SeedRun]:
+        """Every training the suite asks for: each row ``seeds`` times (the cell's own count,
+        else ``seeds`` given here, as ``vsbench suite run --seeds``, else the suite's). Seed 0 of
+        every row comes first, then seed 1 of every row, and so on, so that a one-seed board is
+        complete first."""
+        _seed_count(seeds)
+        counts = {cell.id: cell.seeds or seeds or self.seeds for cell in self.all_cells()}
+        runs = []
+        for index in range(max(counts.values(), default=0)):
+            for cell in self.all_cells():
+                if index >= counts[cell.id]:
+                    continue
+                if index == 0:
+                    runs.append(SeedRun(cell.id, 0, cell))
+                    continue
+                base = cell.seed if cell.training_seed is None else cell.training_seed
+                retrained = cell.model_copy(update={"training_seed": base + index})
+                runs.append(SeedRun(cell.id, index, retrained))
+        return runs
 
 
 def group_problem(columns: list[str], metrics: dict[str, MetricSpec]) -> str | None:
