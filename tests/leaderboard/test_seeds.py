@@ -167,3 +167,32 @@ def test_results_from_before_episodes_were_kept_give_no_ranking() -> None:
     board = board_of(old)
     assert not board.ranked and board.ranking_note == ""
     assert "group" not in to_markdown(board)
+
+
+def test_regression_rows_are_grouped_over_their_test_pairs() -> None:
+    spec = SuiteSpec.model_validate(
+        {
+            "name": "offline",
+            "primary_metric": "rl",
+            "datasets": {"train": {}, "val": {"role": "val"}, "test": {"role": "test"}},
+            "cells": [{"id": "a"}, {"id": "b"}, {"id": "c"}],
+            "metrics": {"rl": {"label": "RL"}},
+            "columns": ["rl"],
+        }
+    )
+    # Each pair as hard for every row; rows a and b differ by noise alone, c is 5 % worse.
+    hardness = np.random.default_rng(7).gamma(2.0, 0.002, 1000)
+
+    def result(cell: str, scale: float, seed: int) -> CellResult:
+        losses = hardness * scale * np.random.default_rng(seed).lognormal(0, 0.1, 1000)
+        return CellResult(
+            suite="offline", suite_version=1, cell=cell, profile="quick", status="ok",
+            metrics={"rl": MetricValue(value=float(losses.mean()), n=1000)},
+            provenance={"test_losses": losses.tolist()},
+        )  # fmt: skip
+
+    board = table.build(
+        spec, "quick", [result("a", 1.0, 1), result("b", 1.0, 2), result("c", 1.05, 3)]
+    )
+    assert [row.group for row in board.rows] == ["a", "a", "b"]
+    assert "1 seed and 1000 test pairs, paired by test pair" in board.ranking_note

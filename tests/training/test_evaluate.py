@@ -183,6 +183,10 @@ def test_the_constant_task_reports_its_rl_as_the_shuffled_rl(monkeypatch: pytest
     assert metrics["median_r"].value == 0.0  # SyntheticPairs do not rotate
     assert rl.ci_low < rl.value < rl.ci_high and rl.n == 30
     assert metrics["rl_shuffled"] == rl
+    # Each test pair's loss, in order, for the board's pair-by-pair comparison.
+    losses = np.asarray(provenance["test_losses"])
+    pair = (np.mean(error[:, :3] ** 2, axis=1) + 0.2 * np.mean(error[:, 3:] ** 2, axis=1)) / 1.2
+    np.testing.assert_allclose(losses, pair, rtol=1e-5)
 
 
 def test_the_regression_task_puts_the_intervals_into_its_metrics(
@@ -217,8 +221,16 @@ def test_the_regression_task_puts_the_intervals_into_its_metrics(
     monkeypatch.setattr(training, "train", lambda *args, **kwargs: trained)
     monkeypatch.setattr(training, "evaluate", lambda run, data: scores)
     monkeypatch.setattr(regression_task, "training_pairs", lambda path, limit: [0] * 10)
+    from vsbench.training import pair_scores
+
+    losses = np.array([0.0012345678, 0.003, 0.0015])
+    monkeypatch.setattr(pair_scores, "run_pair_losses", lambda run, data, precision: losses)
     cell = SimpleNamespace(
-        encoder="ours_resnet18", seed=0, loss="mse", params_for=lambda profile: {}
+        encoder="ours_resnet18",
+        seed=0,
+        training_seed=None,
+        loss="mse",
+        params_for=lambda profile: {},
     )
     prepared = SimpleNamespace(
         cell=cell,
@@ -227,7 +239,8 @@ def test_the_regression_task_puts_the_intervals_into_its_metrics(
         datasets={"train": "train", "test": "test"},
         key="key",
     )
-    metrics, _ = tasks.run_regression(prepared, lambda stage: None)
+    metrics, provenance = tasks.run_regression(prepared, lambda stage: None)
+    assert provenance["test_losses"] == [0.00123457, 0.003, 0.0015]
     assert metrics["rl"].model_dump() == {
         "value": 0.002,
         "spread": None,
@@ -255,3 +268,22 @@ def test_the_command_marks_a_missing_shuffled_score(
     assert args.handler(args) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[2] == "  RL shuffled   —   (needs 2 pairs or more)"
+
+
+def test_the_pair_losses_are_those_whose_mean_is_evaluates_rl(fake_checkpoint) -> None:
+    from vsbench.training.pair_scores import run_pair_losses
+
+    fake_checkpoint(GainRatio())
+    data = SyntheticPairs(40, SIZE, seed=3)
+    losses = run_pair_losses("run", data, batch_size=16, precision="32-true")
+    scores = evaluate("run", data, precision="32-true")
+    assert losses.shape == (40,)
+    assert float(losses.mean()) == pytest.approx(scores.rl, rel=1e-5)
+    # In the test set's order: the pair the model gets worst is the same pair both ways.
+    current = images_to_input(torch.from_numpy(data.images[:, 0].copy()))
+    reference = images_to_input(torch.from_numpy(data.images[:, 1].copy()))
+    with torch.no_grad():
+        prediction = GainRatio()(current, reference)["pose"]
+    error = prediction.double().numpy() - data.labels.astype(np.float64)
+    pair = (np.mean(error[:, :3] ** 2, axis=1) + 0.2 * np.mean(error[:, 3:] ** 2, axis=1)) / 1.2
+    np.testing.assert_allclose(losses, pair, rtol=1e-4, atol=1e-9)

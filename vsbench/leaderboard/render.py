@@ -66,7 +66,7 @@ def _footer(board: Leaderboard) -> str:
     if board.most_seeds > 1:
         seeds = (
             " A row's value is the mean over its training seeds (the seeds column), its interval "
-            "a two-level bootstrap over seeds and episodes."
+            "a two-level bootstrap over seeds and episodes (or test pairs)."
         )
     else:
         seeds = (

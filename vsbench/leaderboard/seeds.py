@@ -20,6 +20,10 @@ from vsbench.suites.results import CellResult, MetricValue
 if TYPE_CHECKING:
     from vsbench.leaderboard.stats import Ranking
 
+# Metrics whose units are test pairs (a regression or constant cell keeps each pair's loss in
+# ``provenance.test_losses``), not episodes.
+PAIR_METRICS = {"rl": "test_losses"}
+
 # A servo metric ``<scenario>_<suffix>`` -> (the episode column it is computed from, the
 # statistic over episodes). ``closer`` compares two columns and is built in ``unit_values``.
 EPISODE_METRICS = {
@@ -45,11 +49,17 @@ def rule_of(key: str, scenarios: list[str]) -> tuple[str, str] | None:
 
 
 def unit_values(result: CellResult, key: str) -> tuple[np.ndarray, str] | None:
-    """Metric ``key`` of a servo result episode by episode, and the statistic over episodes
-    that gives the metric's value; None where the result keeps no such values."""
+    """Metric ``key`` of a result unit by unit (a servo result's episodes, a regression
+    result's test pairs), and the statistic over units that gives the metric's value; None
+    where the result keeps no such values."""
     from vsbench.leaderboard import success
 
-    episodes = result.provenance.get("episodes") if result.status == "ok" else None
+    if result.status != "ok":
+        return None
+    if key in PAIR_METRICS:
+        losses = result.provenance.get(PAIR_METRICS[key])
+        return None if losses is None else (np.asarray(losses, dtype=np.float64), "mean")
+    episodes = result.provenance.get("episodes")
     if not isinstance(episodes, dict):
         return None
     ruled = rule_of(key, list(episodes))
@@ -137,3 +147,8 @@ def ranking(
     return rank_groups(
         values, higher_is_better=higher_is_better, statistic=statistic, seed=seed_of(board, key)
     )
+
+
+def unit_name(key: str) -> str:
+    """What a metric's units are called in a board's footer."""
+    return "test pairs" if key in PAIR_METRICS else "episodes"

@@ -177,7 +177,9 @@ def build(spec: SuiteSpec, profile: str, results: list[CellResult]) -> Leaderboa
         left_out = (
             f" Not ranked (no per-episode results): {', '.join(unranked)}." if unranked else ""
         )
-        note = f"Group: by {primary.label}. {ranking.footer()}{left_out}"
+        unit = seeds.unit_name(spec.primary_metric)
+        left_out = left_out.replace("per-episode", f"per-{unit.removesuffix('s')}")
+        note = f"Group: by {primary.label}. {ranking.footer(unit)}{left_out}"
     return Leaderboard(
         name=spec.name,
         description=spec.description,

@@ -52,7 +52,8 @@ def run_constant(prepared: PreparedCell, stage: Stage) -> Outcome:
     scores = constant_predictor_metrics(mean, test.labels)
     # float32, as constant_predictor_metrics predicts, so that the interval is of that RL.
     prediction = np.tile(mean.astype(np.float32), (len(test.labels), 1))
-    rl_ci = bootstrap_mean_ci(pair_losses(prediction, test.labels))
+    losses = pair_losses(prediction, test.labels)
+    rl_ci = bootstrap_mean_ci(losses)
     metrics = offline_metrics(
         scores["rl"],
         scores["median_t_m"],
@@ -63,4 +64,10 @@ def run_constant(prepared: PreparedCell, stage: Stage) -> Outcome:
         rl_shuffled_ci=rl_ci,
     )
     metrics["params"] = MetricValue(value=0.0)
-    return metrics, {"weights": "none: the training set's mean label", "label_mean": mean.tolist()}
+    from vsbench.training.pair_scores import rounded
+
+    return metrics, {
+        "weights": "none: the training set's mean label",
+        "label_mean": mean.tolist(),
+        "test_losses": rounded(losses),
+    }

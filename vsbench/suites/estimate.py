@@ -45,9 +45,10 @@ CELL_OVERHEAD_S = 1.0
 CHECKPOINT_BYTES_PER_S = 500e6
 # ``evaluate`` times this many single-pair forward passes (inference time at batch 1).
 SINGLE_FORWARDS = 21
-# ``evaluate`` scores the test set twice: as it is, and with every reference image taken from
-# another pair (the shuffled-reference RL).
-TEST_PASSES = 2
+# The regression task scores the test set three times: ``evaluate`` as it is and with every
+# reference image taken from another pair (the shuffled-reference RL), then each pair's loss
+# for the board (``vsbench.training.pair_scores``).
+TEST_PASSES = 3
 # The constant baseline reads two label arrays.
 CONSTANT_CELL_S = 0.5
 # Starting generation workers (spawned processes, their imports and renderers), beyond what

@@ -31,6 +31,7 @@ def training_pairs(path: Any, limit: int | None) -> Any:
 def run_regression(prepared: PreparedCell, stage: Stage) -> Outcome:
     """Train the cell's encoder with a pose head, then score it on the test set."""
     from vsbench.models.factory import parameter_count
+    from vsbench.training.pair_scores import rounded, run_pair_losses
     from vsbench.training.train import evaluate, train
 
     cell = prepared.cell
@@ -53,6 +54,8 @@ def run_regression(prepared: PreparedCell, stage: Stage) -> Outcome:
     )
     stage("evaluate")
     scores = evaluate(run, prepared.datasets["test"])
+    # Each test pair's loss, for the board's pair-by-pair comparison of rows.
+    losses = run_pair_losses(run, prepared.datasets["test"], precision=scores.precision)
     metrics = offline_metrics(
         scores.rl,
         scores.median_t_m,
@@ -72,5 +75,6 @@ def run_regression(prepared: PreparedCell, stage: Stage) -> Outcome:
         "best_epoch": trained.best_epoch,
         "train_samples_per_s": trained.train_samples_per_s,
         "run": f"cells/{prepared.key}/run",  # under VSBENCH_HOME
+        "test_losses": rounded(losses),
     }
     return metrics, weights
