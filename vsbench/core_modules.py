@@ -94,6 +94,7 @@ ORCHESTRATING: frozenset[str] = frozenset(
         "vsbench.hookspecs",
         "vsbench.interrupts",
         "vsbench.leaderboard",
+        "vsbench.leaderboard.bins",
         "vsbench.leaderboard.publish",
         "vsbench.leaderboard.render",
         "vsbench.leaderboard.seeds",

@@ -179,7 +179,7 @@ def test_a_servo_cell_stores_what_the_board_draws(
     metrics, provenance = run_servo(prepared, lambda stage: None)
     run = json.loads((folder / "servo-proximal.json").read_text())
     stored = provenance["episodes"]["proximal"]
-    for key in ("start_pe", "start_re", "converged"):
+    for key in ("start_pe", "start_re", "final_pe", "final_re", "converged", "failed"):
         assert stored[key] == [episode[key] for episode in run["episodes"]], key
     result = servo_result("oracle", None).model_copy(
         update={"provenance": provenance, "metrics": metrics}
@@ -188,5 +188,9 @@ def test_a_servo_cell_stores_what_the_board_draws(
     result = CellResult.model_validate_json(result.model_dump_json())
     board = table.build(SPEC, "smoke", [result])
     written = publish(board, tmp_path / "board", ["png"])
-    assert [p.name for p in written] == ["servo_toy.png", "servo_toy-convergence-proximal.png"]
-    assert png_width(written[1]) > 800
+    assert [p.name for p in written] == [
+        "servo_toy.png",
+        "servo_toy-convergence-proximal.png",
+        "servo_toy-difficulty-proximal.png",  # the final errors are stored too
+    ]
+    assert png_width(written[1]) > 800 and png_width(written[2]) > 800

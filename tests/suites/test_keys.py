@@ -47,6 +47,7 @@ SUITE_PRESENTATION = {
     "latex_columns": ["rl"],
     "latex_spread": False,
     "success_rules": ["vsbench", "cns"],
+    "bins": {"proximal": {"translation": [0.0, 0.1, 0.2]}},
 }
 
 

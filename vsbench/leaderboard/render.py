@@ -14,7 +14,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from vsbench.errors import UsageError
-from vsbench.leaderboard import FORMATS  # noqa: F401 (the formats renderers exist for)
+from vsbench.leaderboard import (
+    FORMATS,  # noqa: F401 (the formats renderers exist for)
+    bins,
+)
 from vsbench.leaderboard.table import ARROWS, Leaderboard, Row
 
 if TYPE_CHECKING:
@@ -95,6 +98,8 @@ def to_markdown(board: Leaderboard) -> str:
     failed = [row for row in board.rows if row.status != "ok"]
     for row in failed:
         lines.append(f"- `{row.cell}` failed: {row.error}")
+    if board.difficulty:
+        lines += ["", *bins.markdown(board.difficulty)]
     return "\n".join(lines).rstrip() + "\n"
 
 
@@ -136,6 +141,7 @@ def to_json(board: Leaderboard) -> str:
         "latex_spread": board.latex_spread,
         "ranking_note": board.ranking_note,
         "rules_note": board.rules_note,
+        "difficulty": board.difficulty,
         "rows": [
             {
                 "cell": row.cell,
@@ -560,6 +566,11 @@ def convergence_file(board: Leaderboard, scenario: str) -> str:
     return f"{board.name}-convergence-{re.sub(r'[^A-Za-z0-9_.-]', '_', scenario)}.png"
 
 
+def difficulty_file(board: Leaderboard, scenario: str) -> str:
+    """``NAME-difficulty-SCENARIO.png``, the performance profile of the scenario's bins."""
+    return f"{board.name}-difficulty-{re.sub(r'[^A-Za-z0-9_.-]', '_', scenario)}.png"
+
+
 def convergence_domains(board: Leaderboard) -> dict[str, ConvergenceDomain]:
     """Scenario -> the binned convergence domain of every finished servo row; a one-line
     UsageError naming the row and scenario whose stored episodes are malformed."""
@@ -600,7 +611,9 @@ def publish(
 ) -> list[Path]:
     """Write ``out/<name>.<format>`` for each format; each file is replaced atomically.
     ``png`` also writes ``out/<name>-convergence-<scenario>.png`` per scenario that servo rows
-    stored episodes for: every such row's converged share by start error.
+    stored episodes for: every such row's converged share by start error; and
+    ``out/<name>-difficulty-<scenario>.png``, the converged share per difficulty bin with its
+    interval (``vsbench.leaderboard.bins``), where the rows kept their final errors.
 
     Every text is rendered before the first file is written, so a board that cannot be
     rendered (a character LaTeX has no form for, say) replaces none of the published files.
@@ -624,10 +637,17 @@ def publish(
         if fmt == "png":
             atomic_write(target, lambda temp: to_png(board, temp))
             written.append(target)
+            title = f"{board.name} ({board.profile})"
             for scenario, domain in domains.items():
-                title = f"{board.name} ({board.profile})"
                 figure = out / convergence_file(board, scenario)
                 written.append(draw_convergence_domain(domain, figure, scenario, title))
+            for scenario in board.difficulty:
+                figure = out / difficulty_file(board, scenario)
+                atomic_write(
+                    figure,
+                    lambda temp, s=scenario, t=title: bins.draw(board.difficulty, s, temp, t),
+                )
+                written.append(figure)
         else:
             write_text_atomic(target, texts[fmt])
             written.append(target)

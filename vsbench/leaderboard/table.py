@@ -51,6 +51,8 @@ class Leaderboard:
     ranking_note: str = ""
     # What the success rules of its converged columns count (one sentence; empty: none).
     rules_note: str = ""
+    # Scenario -> axis -> the rows' difficulty bins (``vsbench.leaderboard.bins``).
+    difficulty: dict[str, Any] = field(default_factory=dict)
 
     @property
     def ranked(self) -> bool:
@@ -133,7 +135,7 @@ def build(spec: SuiteSpec, profile: str, results: list[CellResult]) -> Leaderboa
     """Rows in the spec's cell order; cells without a result file are left out. A row run
     under several seeds combines its finished ones (``vsbench.leaderboard.seeds``), and the
     rows are grouped by the primary metric where their episodes allow it."""
-    from vsbench.leaderboard import seeds
+    from vsbench.leaderboard import bins, seeds
 
     columns, metrics = with_rule_columns(spec)
     by_cell: dict[str, list[CellResult]] = {}
@@ -193,6 +195,9 @@ def build(spec: SuiteSpec, profile: str, results: list[CellResult]) -> Leaderboa
         latex_spread=spec.latex_spread,
         ranking_note=note,
         rules_note=rules_note(spec) if len(columns) > len(spec.columns) else "",
+        difficulty=bins.difficulty(
+            spec.name, {name: e.model_dump() for name, e in spec.bins.items()}, finished
+        ),
     )
 
 
@@ -276,6 +281,7 @@ def from_json(data: dict[str, Any]) -> Leaderboard:
         latex_spread=bool(data.get("latex_spread", True)),
         ranking_note=str(data.get("ranking_note") or ""),
         rules_note=str(data.get("rules_note") or ""),
+        difficulty=dict(data.get("difficulty") or {}),
     )
 
 

@@ -38,6 +38,7 @@ PRESENTATION: dict[str, tuple[str, ...]] = {
         "latex_columns",
         "latex_spread",
         "success_rules",
+        "bins",
     ),
 }
 

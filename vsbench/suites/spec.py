@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 import types
 import typing
 from dataclasses import dataclass
@@ -117,6 +118,25 @@ class MetricSpec(Strict):
     short: str = ""
 
 
+class BinEdges(Strict):
+    """A scenario's difficulty bins (``vsbench.leaderboard.bins``): the edges of its start
+    translation (m) and start rotation (rad) bins; an axis left out is cut into thirds of the
+    scenario's limits."""
+
+    translation: list[float] | None = None
+    rotation: list[float] | None = None
+
+    @field_validator("translation", "rotation")
+    @classmethod
+    def _increasing(cls, edges: list[float] | None) -> list[float] | None:
+        if edges is None:
+            return edges
+        rising = all(b > a for a, b in zip(edges, edges[1:], strict=False))
+        if len(edges) < 2 or not rising or any(not math.isfinite(e) or e < 0 for e in edges):
+            raise ValueError("bin edges are two or more increasing numbers >= 0 (m or rad)")
+        return edges
+
+
 class SuiteSpec(Strict):
     name: str
     description: str = ""
@@ -138,8 +158,20 @@ class SuiteSpec(Strict):
     # Presentation only: the success rules a servo board shows a converged share for, beside
     # the scenario's own (``vsbench.leaderboard.success``).
     success_rules: list[str] = Field(default_factory=lambda: ["vsbench"])
+    # Presentation only: scenario -> the edges of its difficulty bins (default: thirds).
+    bins: dict[str, BinEdges] = Field(default_factory=dict)
 
     _seeds = field_validator("seeds", mode="before")(_seed_count)
+
+    @field_validator("bins")
+    @classmethod
+    def _known_scenarios(cls, bins: dict[str, BinEdges]) -> dict[str, BinEdges]:
+        from vsbench.offsets import PRESETS
+
+        unknown = [name for name in bins if name not in PRESETS]
+        if unknown:
+            raise ValueError(f"unknown scenario {unknown[0]!r} (allowed: {', '.join(PRESETS)})")
+        return bins
 
     @field_validator("success_rules")
     @classmethod
