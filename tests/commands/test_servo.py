@@ -108,3 +108,17 @@ def test_bad_input_is_one_line_with_exit_code_2(
 def test_unknown_method_names_the_close_ones(capsys: pytest.CaptureFixture[str]) -> None:
     assert servo_main(["servo", "--method", "oracel"]) == 2
     assert "unknown method 'oracel'; did you mean oracle" in capsys.readouterr().out
+
+
+def test_the_summary_names_lost_steps_and_their_first_reason(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    # Asked for more matches than ORB finds at 32², every step is lost, never an exception.
+    argv = ["servo", "--method", "pbvs_features", "--episodes", "2", "--steps", "3", "--size", "32"]
+    assert servo_main([*argv, "--option", "min_matches=100000"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    lost = [line for line in lines if line.startswith("  lost ")]
+    assert len(lost) == 1, lines
+    assert lost[0].startswith("  lost      100% of the steps, in 2 episodes (episode 0: ")
+    assert not any(line.startswith(("  failed ", "  blocked ")) for line in lines)
+    assert lines[-1].endswith(" s") and "episode-steps/s" in lines[-1]  # still the last line

@@ -140,27 +140,22 @@ def _print_summary(run: Any, scenario: str) -> None:
         f"diverged {s['divergence_rate']:.0%}, ended closer {s['closer_rate']:.0%}",
         f"  {run.steps_per_s:.1f} episode-steps/s, {run.wall_s:.1f} s",
     ]
-    blocked = [e for e in run.episodes if e.blocked]
-    if blocked:
-        # An arm that could not follow: how often, and the first reason, so it is not hidden.
+    # What went wrong in how many episodes, and the first one's reason, so it is not hidden:
+    # an arm that could not follow, a policy that failed, steps lost to too few matches.
+    problems = [
+        ("blocked", lambda e: e.blocked, f"{s['blocked_rate']:.0%} by the arm", "blocked_reason"),
+        ("failed", lambda e: e.failed, f"{s['failure_rate']:.0%}", "failed_reason"),
+        ("lost", lambda e: e.lost_steps, f"{s['lost_rate']:.0%} of the steps", "lost_reason"),
+    ]
+    for label, hit, share, reason in problems:
+        episodes = [e for e in run.episodes if hit(e)]
+        if not episodes:
+            continue
+        where = f", in {len(episodes)} episodes" if label == "lost" else ""
+        first = episodes[0]
         lines.insert(
             -1,
-            f"  blocked   {s['blocked_rate']:.0%} by the arm (episode {blocked[0].index}: "
-            f"{blocked[0].blocked_reason})",
-        )
-    failed = [e for e in run.episodes if e.failed]
-    if failed:
-        lines.insert(
-            -1,
-            f"  failed    {s['failure_rate']:.0%} (episode {failed[0].index}: "
-            f"{failed[0].failed_reason})",
-        )
-    lost = [e for e in run.episodes if e.lost_steps]
-    if lost:
-        lines.insert(
-            -1,
-            f"  lost      {s['lost_rate']:.0%} of the steps, in {len(lost)} episodes "
-            f"(episode {lost[0].index}: {lost[0].lost_reason})",
+            f"  {label:<9} {share}{where} (episode {first.index}: {getattr(first, reason)})",
         )
     sys.stdout.write("\n".join(lines) + "\n")
 
