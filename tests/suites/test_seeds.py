@@ -158,3 +158,13 @@ def test_the_estimate_plans_every_seed_as_its_own_training(home: Path) -> None:
     assert works["lsd_only"].training is not None
     assert works["lsd_only"].training != works["lsd_only.seed1"].training
     assert works["lsd_only.seed1"].train_batches == works["lsd_only"].train_batches > 0
+
+
+def test_suite_show_gives_each_rows_seed_count(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["suite", "show", str(write_suite(tmp_path, seeds=3)), "--profile", "smoke"]) == 0
+    lines = {
+        line.split()[0]: line for line in capsys.readouterr().out.splitlines()[4:] if line.strip()
+    }
+    assert lines["oracle"].endswith("seeds=3") and lines["once"].endswith("seeds=1")

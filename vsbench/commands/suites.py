@@ -82,9 +82,10 @@ def cmd_show(args: argparse.Namespace) -> int:
     print(f"  {profile.summary()}\n")
     for cell in spec.all_cells():
         what = cell.encoder or ""
+        seeds = cell.seeds or spec.seeds
         print(
             f"  {cell.id:22} {cell.task:11} {what:18} loss={cell.loss} "
-            f"train={cell.train} test={cell.test}"
+            f"train={cell.train} test={cell.test} seeds={seeds}"
         )
         params = cell.params_for(profile.name)
         if params:
