@@ -135,3 +135,9 @@ def test_the_rules_columns_stay_out_of_latex() -> None:
     assert "cns" not in to_latex(board, "all")
     assert success.is_rule_column("distal_converged_vitvs")
     assert not success.is_rule_column("distal_converged") and not success.is_rule_column("cns")
+
+
+def test_every_rule_a_suite_may_name_is_defined_here() -> None:
+    from vsbench.suites.spec import SUCCESS_RULES
+
+    assert tuple(success.RULES) == SUCCESS_RULES

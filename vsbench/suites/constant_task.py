@@ -5,7 +5,7 @@ code is part of its cells' identity.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from vsbench.suites.results import MetricValue
 
@@ -36,6 +36,14 @@ def offline_metrics(
     }
 
 
+def rounded(losses: Any) -> list[float]:
+    """Test pairs' losses as a result stores them (``provenance.test_losses``): six
+    significant digits, a thousand pairs in about 12 kB."""
+    import numpy as np
+
+    return [float(f"{value:.6g}") for value in np.asarray(losses, dtype=np.float64)]
+
+
 def run_constant(prepared: PreparedCell, stage: Stage) -> Outcome:
     """Always predict the training set's mean label: what a model that learned nothing scores.
 
@@ -64,8 +72,6 @@ def run_constant(prepared: PreparedCell, stage: Stage) -> Outcome:
         rl_shuffled_ci=rl_ci,
     )
     metrics["params"] = MetricValue(value=0.0)
-    from vsbench.training.pair_scores import rounded
-
     return metrics, {
         "weights": "none: the training set's mean label",
         "label_mean": mean.tolist(),

@@ -9,7 +9,7 @@ from __future__ import annotations
 import shutil
 from typing import TYPE_CHECKING, Any
 
-from vsbench.suites.constant_task import offline_metrics
+from vsbench.suites.constant_task import offline_metrics, rounded
 from vsbench.suites.results import MetricValue
 
 if TYPE_CHECKING:
@@ -31,7 +31,7 @@ def training_pairs(path: Any, limit: int | None) -> Any:
 def run_regression(prepared: PreparedCell, stage: Stage) -> Outcome:
     """Train the cell's encoder with a pose head, then score it on the test set."""
     from vsbench.models.factory import parameter_count
-    from vsbench.training.pair_scores import rounded, run_pair_losses
+    from vsbench.training.pair_scores import run_pair_losses
     from vsbench.training.train import evaluate, train
 
     cell = prepared.cell

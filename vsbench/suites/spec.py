@@ -30,6 +30,11 @@ class SuiteDataset(Strict):
     randomization: dict[str, Any] = Field(default_factory=dict)
 
 
+# The success rules a servo board can count converged episodes by; what each counts is in
+# ``vsbench.leaderboard.success`` (suites may not import the leaderboard).
+SUCCESS_RULES = ("vsbench", "cns", "vitvs")
+
+
 def _seed_count(value: object) -> object:
     """``seeds`` is a count of trainings: a positive integer written as one (not 2.5, not
     true), or None where a cell takes the suite's."""
@@ -176,11 +181,10 @@ class SuiteSpec(Strict):
     @field_validator("success_rules")
     @classmethod
     def _known_rules(cls, rules: list[str]) -> list[str]:
-        from vsbench.leaderboard.success import RULES
-
-        unknown = [rule for rule in rules if rule not in RULES]
+        unknown = [rule for rule in rules if rule not in SUCCESS_RULES]
         if unknown:
-            raise ValueError(f"unknown success rule {unknown[0]!r} (allowed: {', '.join(RULES)})")
+            allowed = ", ".join(SUCCESS_RULES)
+            raise ValueError(f"unknown success rule {unknown[0]!r} (allowed: {allowed})")
         return rules
 
     @model_validator(mode="after")

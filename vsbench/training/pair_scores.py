@@ -42,8 +42,3 @@ def run_pair_losses(
             predictions.append(outputs["pose"].float())
             labels.append(label)
     return pair_losses(torch.cat(predictions), torch.cat(labels))
-
-
-def rounded(losses: np.ndarray) -> list[float]:
-    """Losses as stored in a result: six significant digits (a thousand pairs in ~12 kB)."""
-    return [float(f"{value:.6g}") for value in np.asarray(losses, dtype=np.float64)]

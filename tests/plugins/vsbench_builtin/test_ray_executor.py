@@ -51,8 +51,8 @@ def cluster() -> Any:
 
 
 def cells(n: int) -> list[SimpleNamespace]:
-    # The executor names a cell by cell.cell.id, as it does a PreparedCell.
-    return [SimpleNamespace(cell=SimpleNamespace(id=f"c{i}")) for i in range(n)]
+    # The executor names a cell by its label, as it does a PreparedCell.
+    return [SimpleNamespace(cell=SimpleNamespace(id=f"c{i}"), label=f"c{i}") for i in range(n)]
 
 
 def record_where_and_when(cell: Any, report: Any) -> dict[str, Any]:
