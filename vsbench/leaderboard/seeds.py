@@ -91,35 +91,36 @@ def combined(results: Sequence[CellResult], key: str, board: str) -> MetricValue
     """Metric ``key`` of a row over the trainings ``results`` (its finished seeds): the mean
     over seeds, the mean of their spreads, and a two-level bootstrap interval where every seed
     kept its episodes. One result is shown as it is."""
-    from vsbench.leaderboard.stats import row_value, two_level_interval
-
     measured = [r.metrics.get(key) for r in results]
     if all(m is None for m in measured):
         # A column the board computes from the episodes (a success rule's share), with an
         # interval over seeds and episodes, or over episodes for one seed.
-        units = [unit_values(r, key) for r in results]
-        if any(u is None for u in units) or len({len(u[0]) for u in units}) != 1:
-            return None
-        arrays, statistic = [u[0] for u in units], units[0][1]
-        interval = two_level_interval(arrays, statistic, seed=seed_of(board, results[0].cell, key))
-        return MetricValue(
-            value=interval.value,
-            n=sum(len(a) for a in arrays),
-            ci_low=interval.low,
-            ci_high=interval.high,
-        )
+        return _bootstrapped(results, key, board, spread=None)
     if len(results) == 1 or any(m is None or m.value is None for m in measured):
         return measured[0] if len(results) == 1 else None
     spreads = [m.spread for m in measured]
     spread = None if any(s is None for s in spreads) else float(np.mean(spreads))
-    units = [unit_values(r, key) for r in results]
-    if any(u is None for u in units) or len({len(u[0]) for u in units}) != 1:
+    found = _bootstrapped(results, key, board, spread)
+    if found is None:
         value = float(np.mean([m.value for m in measured]))
         return MetricValue(value=value, spread=spread, n=sum(m.n for m in measured))
+    return found
+
+
+def _bootstrapped(
+    results: Sequence[CellResult], key: str, board: str, spread: float | None
+) -> MetricValue | None:
+    """The row value of ``key`` from every seed's units, with its two-level interval; None
+    where a seed kept no units or the seeds' unit counts differ."""
+    from vsbench.leaderboard.stats import two_level_interval
+
+    units = [unit_values(r, key) for r in results]
+    if any(u is None for u in units) or len({len(u[0]) for u in units}) != 1:
+        return None
     arrays, statistic = [u[0] for u in units], units[0][1]
     interval = two_level_interval(arrays, statistic, seed=seed_of(board, results[0].cell, key))
     return MetricValue(
-        value=row_value(arrays, statistic),
+        value=interval.value,
         spread=spread,
         n=sum(len(a) for a in arrays),
         ci_low=interval.low,
