@@ -1,7 +1,9 @@
 # The paper's switching strategies (Tab. switch2), its six rows, beside the oracle: each
 # method trains with its own recipe on the tabletop scene, then servos from proximal and
 # distal start offsets drawn uniformly within their limits (100 episodes on `quick` and
-# `paper`; the steps from the profile).
+# `paper`; the steps from the profile), and from the proximal episodes again, perturbed: the
+# reference under other light with the distractors elsewhere, and mid-episode a lighting
+# change, an occluder and blur (docs/servo.md, "The perturbed scenario").
 name: switching
 description: >-
   Switching strategies for pose-based visual servoing: one CNN on LSD, one on LSD+SSD, an
@@ -11,7 +13,8 @@ description: >-
   the oracle (the true pose) as the baseline.
 # 2: meta_switch; 100 quick episodes; uniform starts, each scenario its own episodes.
 # 3: the classical rows (dvs, pbvs_features, cnn_dvs) on the same episodes; failed and lost.
-version: 3
+# 4: the perturbed scenario (the proximal episodes in tabletop_perturbed) for every row.
+version: 4
 primary_metric: proximal_pe
 # Beside the converged share by vsbench's rule (PE < 1 cm and RE < 1°), the shares by CNS's
 # (PE < 10 % of the camera's distance, RE < 10°) and by ViT-VS's (both errors down by 90 %).
@@ -29,7 +32,7 @@ cells:
     train: lsd
     val: null
     test: null
-    params: {method: oracle}
+    params: {method: oracle, scenarios: [proximal, distal, perturbed]}
     profile_params: {quick: {episodes: 100}}  # the paper's count (the profile gives 20)
   - id: lsd_only
     task: servo
@@ -37,7 +40,7 @@ cells:
     train: lsd
     val: null
     test: null
-    params: {method: lsd_only, scenarios: [proximal, distal]}
+    params: {method: lsd_only, scenarios: [proximal, distal, perturbed]}
     # 2 epochs learned the pose offline but servoed to a median 3 cm; the LSD regressor (shared
     # by lsd_only and both switches) gets 4 (docs/servo.md, measured on tabletop v1), then the
     # quick profile's fine-tune epoch at lr 1e-5 (added after the published run).
@@ -53,7 +56,7 @@ cells:
       method: comb
       data:
         ssd: {scene: tabletop, preset: ssd, seed: 1}
-      scenarios: [proximal, distal]
+      scenarios: [proximal, distal, perturbed]
     # On the quick profile the networks that learn from LSD + SSD see as many samples as the
     # LSD regressor (2 epochs of 24,000 pairs against 4 of 12,000); the SSD regressor of the
     # switches, fine-tuned from the LSD one, and cnn_switch's classifier get one epoch.
@@ -109,7 +112,7 @@ cells:
     train: lsd
     val: null
     test: null
-    params: {method: dvs, scenarios: [proximal, distal]}
+    params: {method: dvs, scenarios: [proximal, distal, perturbed]}
     profile_params: {quick: {episodes: 100}}
   - id: pbvs_features
     task: servo
@@ -117,7 +120,7 @@ cells:
     train: lsd
     val: null
     test: null
-    params: {method: pbvs_features, scenarios: [proximal, distal]}
+    params: {method: pbvs_features, scenarios: [proximal, distal, perturbed]}
     profile_params: {quick: {episodes: 100}}
   # Features at 64² are far less accurate than at 224² (docs/classical.md): the same
   # episodes rendered at 224² too.
@@ -127,7 +130,7 @@ cells:
     train: lsd
     val: null
     test: null
-    params: {method: pbvs_features, scenarios: [proximal, distal], size: 224}
+    params: {method: pbvs_features, scenarios: [proximal, distal, perturbed], size: 224}
     profile_params: {quick: {episodes: 100}}
   - id: cnn_dvs
     task: servo
@@ -135,7 +138,7 @@ cells:
     train: lsd
     val: null
     test: null
-    params: {method: cnn_dvs, scenarios: [proximal, distal]}
+    params: {method: cnn_dvs, scenarios: [proximal, distal, perturbed]}
     # lsd_only's fit settings: the same LSD regressor, trained once for both.
     profile_params: {quick: {episodes: 100, fit: {epochs: 4}}}
 
@@ -153,12 +156,19 @@ metrics:
   distal_converged: {label: distal converged, direction: up, format: .0f, scale: 100, unit: "%", group: distal, short: converged}
   distal_pe_median: {label: distal median PE, direction: down, format: .3f, unit: m, group: distal, short: median PE}
   distal_closer: {label: distal ended closer, direction: up, format: .0f, scale: 100, unit: "%", group: distal, short: ended closer}
+  perturbed_pe: {label: perturbed PE, direction: down, format: .3f, unit: m, group: perturbed, short: PE}
+  perturbed_re: {label: perturbed RE, direction: down, format: .3f, unit: rad, group: perturbed, short: RE}
+  perturbed_converged: {label: perturbed converged, direction: up, format: .0f, scale: 100, unit: "%", group: perturbed, short: converged}
+  perturbed_pe_median: {label: perturbed median PE, direction: down, format: .3f, unit: m, group: perturbed, short: median PE}
+  perturbed_closer: {label: perturbed ended closer, direction: up, format: .0f, scale: 100, unit: "%", group: perturbed, short: ended closer}
   # A classical row's failed and lost shares (zero for the learned rows): in every result and
   # the published JSON, not in the tables, which are as wide as a page allows.
   proximal_failed: {label: proximal failed, direction: down, format: .0f, scale: 100, unit: "%", group: proximal, short: failed}
   proximal_lost: {label: proximal steps lost, direction: down, format: .0f, scale: 100, unit: "%", group: proximal, short: lost}
   distal_failed: {label: distal failed, direction: down, format: .0f, scale: 100, unit: "%", group: distal, short: failed}
   distal_lost: {label: distal steps lost, direction: down, format: .0f, scale: 100, unit: "%", group: distal, short: lost}
+  perturbed_failed: {label: perturbed failed, direction: down, format: .0f, scale: 100, unit: "%", group: perturbed, short: failed}
+  perturbed_lost: {label: perturbed steps lost, direction: down, format: .0f, scale: 100, unit: "%", group: perturbed, short: lost}
 
 columns:
   - size_mb
@@ -172,6 +182,9 @@ columns:
   - distal_converged
   - distal_pe_median
   - distal_closer
+  - perturbed_pe
+  - perturbed_converged
+  - perturbed_pe_median
 # The LaTeX table a paper inputs, like the paper's own: PE and RE means under proximal and
 # distal, beside the model size. Four `mean ± std` columns do not fit one column of a
 # two-column page, so it shows means (the other formats keep the spreads); every column comes

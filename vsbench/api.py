@@ -134,6 +134,7 @@ _LAZY: dict[str, str] = {
     "pbvs_velocity": "vsbench.geometry",
     "sample_offsets": "vsbench.offsets",
     "start_offsets": "vsbench.servo.runner",
+    "Moment": "vsbench.servo.perturbation",
     "photometric_error": "vsbench.servo.metrics",
     "pose_metrics": "vsbench.metrics",
     # suite results

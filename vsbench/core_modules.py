@@ -40,6 +40,7 @@ COMPUTING: frozenset[str] = frozenset(
         "vsbench.servo",
         "vsbench.servo.control",
         "vsbench.servo.metrics",
+        "vsbench.servo.perturbation",
         "vsbench.servo.render_pool",
         "vsbench.servo.runner",
         "vsbench.suites.constant_task",

@@ -82,6 +82,26 @@ def test_custom_ranges(capsys: pytest.CaptureFixture[str]) -> None:
     assert shown["ranges"]["tz"] == [-0.01, 0.01] and shown["ranges"]["ty"] == [0.0, 0.0]
 
 
+def test_perturbed_replays_the_episodes_in_the_perturbed_scene(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    runs = {}
+    for extra in ([], ["--perturbed"]):
+        out = tmp_path / f"run{len(runs)}.json"
+        assert servo_main([*BASE, "--workers", "1", "--out", str(out), *extra]) == 0
+        runs[bool(extra)] = json.loads(out.read_text())
+    assert "scenario proximal perturbed (uniform starts)" in capsys.readouterr().out
+    plain, perturbed = runs[False], runs[True]
+    assert perturbed["perturbed"] and not plain["perturbed"]
+    assert "perturbation" in perturbed["scene"] and len(perturbed["perturbation"]) == 2
+    starts = [[e["start_offset"] for e in run["episodes"]] for run in (plain, perturbed)]
+    assert starts[0] == starts[1]
+    # The oracle looks at no image: the same episodes end where they did.
+    assert [e["final_pe"] for e in plain["episodes"]] == [
+        e["final_pe"] for e in perturbed["episodes"]
+    ]
+
+
 @pytest.mark.parametrize(
     ("extra", "message"),
     [
@@ -95,6 +115,10 @@ def test_custom_ranges(capsys: pytest.CaptureFixture[str]) -> None:
         (["--workers", "0"], "--workers must be a positive integer, got '0'"),
         (["--workers", "-3"], "--workers must be a positive integer, got '-3'"),
         (["--starts", "gauss"], "argument --starts: invalid choice: 'gauss'"),
+        (
+            ["--scene", "ur10e", "--perturbed"],
+            "--perturbed: scene ur10e has no perturbed variant",
+        ),
     ],
 )
 def test_bad_input_is_one_line_with_exit_code_2(

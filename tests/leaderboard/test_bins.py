@@ -68,6 +68,9 @@ def test_the_default_bins_are_thirds_of_the_scenarios_limits() -> None:
         [0, translation / 3, 2 * translation / 3, translation]
     )
     assert edges["rotation"] == pytest.approx([0, rotation / 3, 2 * rotation / 3, rotation])
+    # The perturbed scenario starts within the proximal limits.
+    assert bins.default_edges("perturbed") == edges
+    assert bins.default_edges("distal") != edges
 
 
 def test_each_bin_holds_its_episodes_and_their_shares() -> None:

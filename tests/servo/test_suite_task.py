@@ -49,10 +49,15 @@ def test_switching_spec_has_the_paper_rows_and_columns() -> None:
         "distal_pe": 0.031,
         "distal_re": 0.053,
     }
-    # Both scenarios get the same columns: PE, RE, converged, median PE, ended closer.
+    # Both scenarios get the same columns: PE, RE, converged, median PE, ended closer; the
+    # perturbed one, beside them, its PE, converged share and median PE.
     for scenario in ("proximal", "distal"):
         shown = [key.removeprefix(f"{scenario}_") for key in spec.columns if scenario in key]
         assert shown == ["pe", "re", "converged", "pe_median", "closer"], scenario
+    shown = [key.removeprefix("perturbed_") for key in spec.columns if "perturbed" in key]
+    assert shown == ["pe", "converged", "pe_median"]
+    every = ["proximal", "distal", "perturbed"]
+    assert all(cell.params["scenarios"] == every for cell in spec.all_cells())
     assert {"proximal_lost", "proximal_failed", "distal_lost"} <= set(spec.metrics)
     assert spec.columns[0] == "size_mb"
     assert all(check_servo(cell) == [] for cell in spec.all_cells())
@@ -65,16 +70,16 @@ def episode_values(folder: Path, scenario: str, key: str) -> np.ndarray:
     return np.array([episode[key] for episode in run["episodes"]])
 
 
-def test_oracle_cell_runs_and_scores_both_scenarios(tmp_path: Path) -> None:
+def test_oracle_cell_runs_and_scores_every_scenario(tmp_path: Path) -> None:
     from vsbench.suites.servo_task import run_servo
     from vsbench.suites.spec import load_spec
 
     cell = load_spec(SUITE).all_cells()[0]
     stages: list[str] = []
     metrics, provenance = run_servo(prepared_cell(cell, tmp_path, {}), stages.append)
-    assert stages == ["train", "servo proximal", "servo distal"]
+    assert stages == ["train", "servo proximal", "servo distal", "servo perturbed"]
     assert metrics["size_mb"].value == 0.0
-    for scenario in ("proximal", "distal"):
+    for scenario in ("proximal", "distal", "perturbed"):
         run = json.loads((tmp_path / f"servo-{scenario}.json").read_text())
         assert run["settings"]["steps"] == 10 and len(run["episodes"]) == 2
         assert [e["steps_run"] for e in run["episodes"]] == [10, 10]
@@ -108,6 +113,18 @@ def test_oracle_cell_runs_and_scores_both_scenarios(tmp_path: Path) -> None:
     assert not np.allclose(distal_start, 2 * proximal_start, rtol=1e-2)
     seeds = [set(episode_values(tmp_path, s, "scene_seed")) for s in ("proximal", "distal")]
     assert not seeds[0] & seeds[1]
+    # The perturbed scenario replays the proximal episodes (their offsets and scenes) in the
+    # perturbed scene: the oracle, which looks at no image, ends exactly where it did there.
+    perturbed = json.loads((tmp_path / "servo-perturbed.json").read_text())
+    plain = json.loads((tmp_path / "servo-proximal.json").read_text())
+    assert perturbed["perturbed"] is True and plain["perturbed"] is False
+    assert "perturbation" in perturbed["scene"] and "perturbation" not in plain["scene"]
+    assert len(perturbed["perturbation"]) == 2
+    for key in ("scene_seed", "start_pe", "final_pe"):
+        np.testing.assert_array_equal(
+            episode_values(tmp_path, "perturbed", key), episode_values(tmp_path, "proximal", key)
+        )
+    assert "perturbation" in provenance["runs"]["perturbed"]["scene"]
     assert provenance["method"] == "oracle" and provenance["servo"]["steps"] == 10
     assert provenance["starts"] == "uniform"
 
@@ -187,6 +204,15 @@ def test_bad_servo_cells_are_named() -> None:
         "threshold, latch, calibrate_bias, symmetric, precision, fast)"
     ]
     assert problems(method="oracle", options={"noise_t": 0.01}) == []
+    assert problems(method="oracle", scenarios=["proximal", "perturbed"]) == []
+    arm = {"scene": "ur10e"}
+    assert problems(method="oracle", scenarios=["perturbed"], transfer=arm) == [
+        "scenario perturbed: scene ur10e has no perturbed variant (no registered scene "
+        "ur10e_perturbed with a perturb(moment) method; tabletop has one)"
+    ]
+    assert problems(method="lsd_only", transfer={**arm, "warmup_steps": -1}) == [
+        "cell x: params.transfer.warmup_steps must be an integer >= 0, got -1"
+    ]
     assert check_servo(CellSpec(id="x", task="servo", params={"method": "oracle"})) == []
     per_profile = CellSpec(
         id="x", task="servo", params={"method": "oracle"}, profile_params={"quick": {"fits": {}}}
@@ -270,3 +296,22 @@ def test_a_training_seed_reseeds_the_fit_and_keeps_the_episodes(
         np.testing.assert_array_equal(starts[0], starts[1])
         np.testing.assert_array_equal(scenes[0], scenes[1])
         assert provenance["base"]["runs"][scenario]["scene"]["camera_height"] > 0
+
+
+def test_a_transfer_takes_its_fine_tuning_settings_from_the_cell() -> None:
+    from vsbench.profiles import get_profile
+    from vsbench.suites.servo_task import transfer_plan
+    from vsbench.suites.spec import CellSpec
+    from vsbench.training.transfer import TransferSettings
+
+    def settings(**given: object) -> TransferSettings:
+        params = {"method": "lsd_only", "transfer": {"scene": "ur10e", **given}}
+        cell = CellSpec(id="arm", task="servo", params=params)
+        plan = transfer_plan(cell, params, get_profile("smoke"))
+        assert plan is not None
+        return plan[1]
+
+    assert settings() == TransferSettings()
+    tuned = settings(warmup_steps=0, lr=1e-4, epochs=3)
+    assert (tuned.warmup_steps, tuned.lr, tuned.epochs) == (0, 1e-4, 3)
+    assert tuned.batch_size == TransferSettings().batch_size

@@ -65,6 +65,8 @@ def cmd_servo(args: argparse.Namespace) -> int:
     from vsbench import plugins
 
     scene_cls = plugins.get("scene", args.scene).obj
+    if args.perturbed:
+        scene_cls = _perturbed_variant(args.scene)
     name, ranges = scenario_from(args.scenario or scene_cls.servo_scenario, args.range)
     recorder = None
     if args.video:
@@ -91,6 +93,7 @@ def cmd_servo(args: argparse.Namespace) -> int:
         workers=args.workers or default_workers(),
         on_step=recorder,
         starts=args.starts,
+        perturbed=args.perturbed,
     )
     if args.out:
         from vsbench.atomic import write_json_atomic
@@ -108,6 +111,16 @@ def cmd_servo(args: argparse.Namespace) -> int:
         return 0
     _print_summary(run, name)
     return 0
+
+
+def _perturbed_variant(scene: str) -> Any:
+    """The class of scene ``scene``'s perturbed variant, or a one-line error."""
+    from vsbench.servo.perturbation import perturbed_scene
+
+    try:
+        return perturbed_scene(scene)
+    except UsageError as error:
+        raise UsageError(f"--perturbed: {error}") from None
 
 
 def _write_videos(run: Any, recorder: Any, folder: str, title: str) -> None:
@@ -130,7 +143,8 @@ def _print_summary(run: Any, scenario: str) -> None:
     pe_low, pe_high = s["final_pe_ci"]
     rate_low, rate_high = s["convergence_rate_ci"]
     lines = [
-        f"method {run.method}, scenario {scenario} ({run.starts} starts), {s['n']} episodes × "
+        f"method {run.method}, scenario {scenario}{' perturbed' if run.perturbation else ''} "
+        f"({run.starts} starts), {s['n']} episodes × "
         f"{run.settings.steps} steps, λ {run.settings.gain:g}, dt {run.settings.dt:g}",
         f"  start PE  {stat('start_pe', 'm')}",
         f"  final PE  {stat('final_pe', 'm')}, mean 95 % CI [{pe_low:.4g}, {pe_high:.4g}]",
@@ -209,6 +223,13 @@ def add_commands(subparsers: Any) -> None:
         default="uniform",
         help="start offsets uniform within the scenario's limits (default, the paper's "
         "protocol) or drawn as the datasets draw them (mixture: half near the goal)",
+    )
+    servo.add_argument(
+        "--perturbed",
+        action="store_true",
+        help="the same episodes in the scene's perturbed variant (tabletop_perturbed): the "
+        "reference under other light with the distractors elsewhere, and mid-episode a "
+        "lighting change, an occluder crossing the view and blur (docs/servo.md)",
     )
     servo.add_argument("--seed", type=int, default=0, help="seed of offsets and scenes (0)")
     servo.add_argument(

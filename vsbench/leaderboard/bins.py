@@ -29,8 +29,9 @@ def default_edges(scenario: str) -> dict[str, list[float]]:
     """Thirds of the scenario's limits per axis (m, rad): from 0 to the norm of its largest
     translation (rotation) offset."""
     from vsbench.offsets import preset_ranges
+    from vsbench.servo.perturbation import limits_of
 
-    ranges = preset_ranges(scenario)
+    ranges = preset_ranges(limits_of(scenario))
     largest = [max(abs(lo), abs(hi)) for lo, hi in zip(ranges.low, ranges.high, strict=True)]
     limits = {"translation": math.hypot(*largest[:3]), "rotation": math.hypot(*largest[3:])}
     return {axis: [limit * k / 3 for k in range(4)] for axis, limit in limits.items()}

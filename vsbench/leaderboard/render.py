@@ -306,15 +306,17 @@ def _latex_number(text: str) -> str:
     return latex_text(text, "a number").replace("-", "$-$")
 
 
-def _latex_header(board: Leaderboard, key: str) -> tuple[str, str]:
+def _latex_header(board: Leaderboard, key: str, stacked: bool = False) -> tuple[str, str]:
     """The two lines of a metric's column head: its short label (else its label), and its
     unit and direction, ``(m) $\\downarrow$``. Two short lines keep a column as narrow as its
-    numbers."""
+    numbers; ``stacked``, a label of several words takes a line per word."""
     metric = board.metrics[key]
     field = "short" if metric.short else "label"
     where = f"leaderboard {board.name}, metrics.{key}"
     title = latex_text(getattr(metric, field), f"{where}.{field}")
     unit = f"({latex_text(metric.unit, f'{where}.unit')}) " if metric.unit else ""
+    if stacked and " " in title:
+        title = r"\shortstack{" + r"\\".join(title.split()) + "}"
     return title, unit + LATEX_UNICODE[ARROWS[metric.direction]]
 
 
@@ -356,6 +358,9 @@ def _latex_cell(board: Leaderboard, row: Row, key: str) -> str:
     return text
 
 
+WIDE_TABLE = 12
+
+
 def to_latex(board: Leaderboard, columns: str = "paper") -> str:
     """A booktabs table: with ``columns="paper"`` the board's ``latex_columns`` in a ``table``
     that fits one column of a two-column paper; with ``"all"`` every column, in a ``table*``
@@ -364,6 +369,7 @@ def to_latex(board: Leaderboard, columns: str = "paper") -> str:
     keys = board.columns_for_latex(columns)
     lead = [name.capitalize() for name in lead_columns(board)]
     environment = "table*" if columns == "all" else "table"
+    wide = len(keys) > WIDE_TABLE
     name = latex_text(board.name, "leaderboard name")
     paper_rows = [r for r in board.rows if any(r.paper.get(key) is not None for key in keys)]
     caption = f"{name}, measured with vsbench (profile {latex_text(board.profile, 'profile')})."
@@ -379,12 +385,14 @@ def to_latex(board: Leaderboard, columns: str = "paper") -> str:
         r"\centering",
         rf"\caption{{{caption}}}",
         rf"\label{{tab:{board.name}}}",
-        r"\footnotesize",
+        # More than WIDE_TABLE columns fit across a page only in the smaller type, with
+        # their labels a word a line.
+        r"\scriptsize" if wide else r"\footnotesize",
         r"\setlength{\tabcolsep}{3pt}",
         rf"\begin{{tabular}}{{l{'c' * len(lead)}{'r' * len(keys)}}}",
         r"\toprule",
         *_latex_group_header(board, keys, len(lead)),
-        " & ".join(["Cell", *lead, *(_latex_header(board, key)[0] for key in keys)]) + r" \\",
+        " & ".join(["Cell", *lead, *(_latex_header(board, key, wide)[0] for key in keys)]) + r" \\",
         " & ".join(["", *[""] * len(lead), *(_latex_header(board, key)[1] for key in keys)])
         + r" \\",
         r"\midrule",

@@ -22,13 +22,19 @@ import numpy as np
 
 from vsbench.errors import UsageError, VsbenchError
 from vsbench.scenes import Randomization, Scene
+from vsbench.servo.perturbation import Moment
 
 
-def render_each(scene: Scene, seeds: list[int], poses: np.ndarray) -> np.ndarray:
-    """``(n, size, size, 3)`` uint8 images: pose ``i`` rendered after ``randomize(seeds[i])``."""
+def render_each(
+    scene: Scene, seeds: list[int], poses: np.ndarray, moments: list[Moment] | None = None
+) -> np.ndarray:
+    """``(n, size, size, 3)`` uint8 images: pose ``i`` rendered after ``randomize(seeds[i])``
+    and, where ``moments`` are given (the perturbed scenario), ``perturb(moments[i])``."""
     images = np.empty((len(poses), scene.size, scene.size, 3), dtype=np.uint8)
     for i, (seed, pose) in enumerate(zip(seeds, poses, strict=True)):
         scene.randomize(seed)
+        if moments is not None:
+            scene.perturb(moments[i])  # type: ignore[attr-defined]
         images[i] = scene.render(pose[None])[0]
     return images
 
@@ -39,8 +45,10 @@ class LocalRenderer:
     def __init__(self, scene: Scene) -> None:
         self.scene = scene
 
-    def render(self, seeds: list[int], poses: np.ndarray) -> np.ndarray:
-        return render_each(self.scene, seeds, poses)
+    def render(
+        self, seeds: list[int], poses: np.ndarray, moments: list[Moment] | None = None
+    ) -> np.ndarray:
+        return render_each(self.scene, seeds, poses, moments)
 
     def close(self) -> None:
         """Nothing to free: the scene belongs to the caller."""
@@ -73,8 +81,8 @@ def _close_worker_scene() -> None:
         scene.close()
 
 
-def _render_slice(seeds: list[int], poses: np.ndarray) -> np.ndarray:
-    return render_each(_worker_scene["scene"], seeds, poses)
+def _render_slice(seeds: list[int], poses: np.ndarray, moments: list[Moment] | None) -> np.ndarray:
+    return render_each(_worker_scene["scene"], seeds, poses, moments)
 
 
 # --------------------------------------------------------------------------- parent side
@@ -117,11 +125,13 @@ class RenderPool:
             initargs=self._initargs,
         )
 
-    def render(self, seeds: list[int], poses: np.ndarray) -> np.ndarray:
+    def render(
+        self, seeds: list[int], poses: np.ndarray, moments: list[Moment] | None = None
+    ) -> np.ndarray:
         """Like ``render_each``, one contiguous slice of the episodes per worker; a step whose
         worker died is rendered again, once, by new workers."""
         try:
-            return self._render_once(seeds, poses)
+            return self._render_once(seeds, poses, moments)
         except BrokenProcessPool:
             pass
         from vsbench.notices import notice
@@ -130,7 +140,7 @@ class RenderPool:
         self._executor.shutdown(wait=False, cancel_futures=True)
         self._executor = self._start()
         try:
-            return self._render_once(seeds, poses)
+            return self._render_once(seeds, poses, moments)
         except BrokenProcessPool as error:
             from vsbench.data.generate import MAIN_GUARD
 
@@ -139,14 +149,19 @@ class RenderPool:
                 f"building its scene or rendering, or started by a script without {MAIN_GUARD})"
             ) from error
 
-    def _render_once(self, seeds: list[int], poses: np.ndarray) -> np.ndarray:
+    def _render_once(
+        self, seeds: list[int], poses: np.ndarray, moments: list[Moment] | None
+    ) -> np.ndarray:
         images = np.empty((len(poses), self.size, self.size, 3), dtype=np.uint8)
         bounds = np.linspace(0, len(poses), min(self.workers, len(poses)) + 1).astype(int)
         jobs: list[tuple[int, int, Future[np.ndarray]]] = []
         try:
             for start, stop in zip(bounds[:-1], bounds[1:], strict=True):
                 future = self._executor.submit(
-                    _render_slice, list(seeds[start:stop]), np.asarray(poses[start:stop])
+                    _render_slice,
+                    list(seeds[start:stop]),
+                    np.asarray(poses[start:stop]),
+                    None if moments is None else list(moments[start:stop]),
                 )
                 jobs.append((start, stop, future))
             for start, stop, future in jobs:

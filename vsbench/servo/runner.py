@@ -39,6 +39,13 @@ from vsbench.offsets import (
 from vsbench.scenes import Scene
 from vsbench.servo.control import ServoSettings, control_step, velocity_step
 from vsbench.servo.metrics import Episode, photometric_error, summarize
+from vsbench.servo.perturbation import (
+    REFERENCE,
+    Schedule,
+    can_perturb,
+    perturbed_scene,
+    schedule,
+)
 from vsbench.servo.render_pool import Renderer, make_renderer
 
 Scenario = str | OffsetRanges | Mapping[str, tuple[float, float]]
@@ -65,6 +72,9 @@ class ServoRun:
     # What the policy commanded: "pose" (estimates through the PBVS law), "velocity" (camera
     # velocities it computed itself) or both, sorted.
     commands: list[str] = field(default_factory=list)
+    # The perturbed scenario's schedule of each episode (``vsbench.servo.perturbation``);
+    # None for a plain run.
+    perturbation: list[Schedule] | None = None
 
     def summary(self) -> dict[str, Any]:
         return summarize(self.episodes)
@@ -79,6 +89,12 @@ class ServoRun:
             "settings": self.settings.to_dict(),
             "policy": self.policy,
             "commands": self.commands,
+            "perturbed": self.perturbation is not None,
+            **(
+                {"perturbation": [s.to_dict() for s in self.perturbation]}
+                if self.perturbation is not None
+                else {}
+            ),
             "scene": self.scene,
             "wall_s": self.wall_s,
             "steps_per_s": self.steps_per_s,
@@ -142,11 +158,16 @@ def run_episodes(
     on_step: StepHook | None = None,
     workers: int = 1,
     starts: str = "uniform",
+    perturbed: bool = False,
 ) -> ServoRun:
     """Servo ``episodes`` episodes with ``policy`` in ``scene``; see the module docstring.
 
     ``starts``: how start offsets are drawn within the scenario's limits, ``uniform`` (the
     paper's protocol) or ``mixture`` (as the datasets draw them).
+
+    ``perturbed``: the same episodes with each one's perturbations
+    (``vsbench.servo.perturbation``): the reference rendered at the reference moment, every
+    current image at its step's; the scene must have a ``perturb(moment)`` method.
 
     ``on_step``, when given, gets every step's current images before the policy sees them.
     ``workers`` > 1 renders in that many processes (at most one per episode), each with its
@@ -168,6 +189,11 @@ def run_episodes(
             f"scene {type(scene).__name__} cannot render depth (its renders_depth is false)"
         )
     check_start_distribution(starts)
+    if perturbed and not can_perturb(scene):
+        raise UsageError(
+            f"scene {type(scene).__name__} cannot be perturbed (it has no perturb(moment) "
+            "method): servo a perturbed run in a scene's _perturbed variant"
+        )
     ranges = resolve_ranges(scenario)
     renderer = make_renderer(scene, workers, episodes)
     try:
@@ -184,6 +210,7 @@ def run_episodes(
             progress,
             on_step,
             starts,
+            perturbed,
         )
     finally:
         renderer.close()
@@ -202,6 +229,7 @@ def _run(
     progress: Progress | None,
     on_step: StepHook | None,
     starts: str,
+    perturbed: bool,
 ) -> ServoRun:
     started = time.perf_counter()
     name = scenario_name(scenario)
@@ -211,9 +239,12 @@ def _run(
     reference_poses = scene.reach(goals)
     start = scene.start_episodes(offset_pose(goals, offsets))  # each offset from its own goal
     poses = np.array(start.poses, dtype=np.float64)
-    references = renderer.render(seeds, reference_poses)
+    schedules = [schedule(s, settings.steps) for s in seeds] if perturbed else None
+    references = renderer.render(
+        seeds, reference_poses, [REFERENCE] * episodes if perturbed else None
+    )
     intrinsics, depths = reference_geometry(
-        scene, seeds, reference_poses, getattr(policy, "needs_depth", False)
+        scene, seeds, reference_poses, getattr(policy, "needs_depth", False), perturbed
     )
 
     _, pe, re = _errors(reference_poses, poses)
@@ -229,7 +260,8 @@ def _run(
     for step in range(settings.steps):
         if active.size == 0:
             break
-        current = renderer.render([seeds[e] for e in active], poses[active])
+        moments = None if schedules is None else [schedules[e].at(step) for e in active]
+        current = renderer.render([seeds[e] for e in active], poses[active], moments)
         if on_step is not None:
             on_step(step, active.copy(), current)
         if step == 0:
@@ -303,7 +335,9 @@ def _run(
         if progress is not None:
             progress(step + 1, len(active))
 
-    finals = renderer.render(seeds, poses)
+    # A perturbed run's last images are those after every event: relit, clear and sharp.
+    ends = None if schedules is None else [s.at(settings.steps) for s in schedules]
+    finals = renderer.render(seeds, poses, ends)
     final_offsets, _, _ = _errors(reference_poses, poses)
     for e, run in enumerate(runs):
         run.final_offset = final_offsets[e].tolist()
@@ -326,15 +360,21 @@ def _run(
         wall_s=wall,
         steps_per_s=total_steps / wall if wall > 0 else 0.0,
         commands=sorted(commands),
+        perturbation=schedules,
     )
 
 
 def reference_geometry(
-    scene: Scene, seeds: list[int], reference_poses: np.ndarray, depth: bool
+    scene: Scene,
+    seeds: list[int],
+    reference_poses: np.ndarray,
+    depth: bool,
+    perturbed: bool = False,
 ) -> tuple[np.ndarray | None, np.ndarray | None]:
     """Each episode's camera matrix ``(B, 3, 3)`` (``None`` for a scene that defines no
     ``intrinsics``) and, with ``depth``, its reference image's depth map ``(B, H, W)``, under
-    the episode's randomization (rendered here, once)."""
+    the episode's randomization (rendered here, once; ``perturbed``: at the reference moment,
+    as the reference image is)."""
     # The base class's intrinsics() raises; a scene (or a wrapper of one) that defines its own
     # gives its camera.
     own = getattr(getattr(scene, "intrinsics", None), "__func__", Scene.intrinsics)
@@ -347,6 +387,8 @@ def reference_geometry(
         return None, None
     for e, seed in enumerate(seeds):
         scene.randomize(seed)
+        if perturbed:
+            scene.perturb(REFERENCE)  # type: ignore[attr-defined]
         matrices[e] = check_intrinsics(scene.intrinsics(), scene)
         if depths is not None:
             depths[e] = scene.render_depth(reference_poses[e][None])[0]
@@ -412,9 +454,11 @@ def servo(
     on_step: StepHook | None = None,
     workers: int = 1,
     starts: str = "uniform",
+    perturbed: bool = False,
 ) -> ServoRun:
     """Load a method's policy, build the scene at the policy's image size, run the episodes
-    (rendering in ``workers`` processes when more than 1) from ``starts`` start offsets.
+    (rendering in ``workers`` processes when more than 1) from ``starts`` start offsets;
+    ``perturbed``: in the scene's perturbed variant (``<scene>_perturbed``), perturbed.
 
     ``size`` defaults to the size the policy was trained at (64 for a policy without one); a
     ``size`` that differs from it is refused. ``recipe`` names the method's recipe whose
@@ -427,7 +471,7 @@ def servo(
     check_start_distribution(starts)
     policy = load_policy(method, checkpoint, recipe, **dict(options or {}))
     side = size or policy.image_size or 64
-    scene_cls = plugins.get("scene", scene).obj
+    scene_cls = perturbed_scene(scene) if perturbed else plugins.get("scene", scene).obj
     with scene_cls(seed=seed, randomization=randomization, size=side) as world:
         return run_episodes(
             world,
@@ -441,4 +485,5 @@ def servo(
             on_step=on_step,
             workers=workers,
             starts=starts,
+            perturbed=perturbed,
         )

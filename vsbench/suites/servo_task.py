@@ -3,7 +3,10 @@
 A servo cell names its method and what it runs on in ``params``:
 
 - ``method``: a registered method (``oracle``, ``lsd_only``, ...);
-- ``scenarios``: start-offset presets to servo from (default ``[proximal, distal]``);
+- ``scenarios``: start-offset presets to servo from (default ``[proximal, distal]``), and
+  ``perturbed``: the proximal episodes again in the servo scene's perturbed variant
+  (``tabletop_perturbed``; ``vsbench.servo.perturbation``): the reference under other light
+  with the distractors elsewhere, and mid-episode a lighting change, an occluder and blur;
 - ``episodes``: episodes per scenario (default: the profile's);
 - ``size``: the image side of the servo renders for a method whose policy has no trained
   size (the classical ones; default the profile's): ``pbvs_features`` at 224² beside the
@@ -20,7 +23,7 @@ A servo cell names its method and what it runs on in ``params``:
   before servoing, as the paper did for its real UR10 (``vsbench.training.transfer``):
   ``scene`` (required), ``preset`` (default ``real``), ``n`` (pairs, default 100), ``seed``
   (default 1), ``randomization`` (default: every factor on), and ``epochs``, ``batch_size``,
-  ``lr`` of the fine-tuning.
+  ``lr`` and ``warmup_steps`` (default 100; 0: none) of the fine-tuning.
 
 The method servos in the scene its training set was rendered in, with that set's
 randomization (the extra ``data`` sets take it too unless they name their own); with a
@@ -71,7 +74,18 @@ PARAMS = (
     "servo",
     "transfer",
 )
-TRANSFER_PARAMS = ("scene", "preset", "n", "seed", "randomization", "epochs", "batch_size", "lr")
+TRANSFER_PARAMS = (
+    "scene",
+    "preset",
+    "n",
+    "seed",
+    "randomization",
+    "epochs",
+    "batch_size",
+    "lr",
+    "warmup_steps",
+)
+TUNING_PARAMS = ("epochs", "batch_size", "lr", "warmup_steps")
 TRANSFER_DEFAULTS = {"preset": "real", "n": 100, "seed": 1}
 DEFAULT_SCENARIOS = ("proximal", "distal")
 DEFAULT_STARTS = "uniform"
@@ -118,7 +132,12 @@ def transfer_plan(cell: CellSpec, params: dict[str, Any], profile: Any) -> tuple
         seed=merged["seed"],
         randomization=merged.get("randomization") or None,
     )
-    tuning = {k: merged[k] for k in ("epochs", "batch_size", "lr") if k in merged}
+    tuning = {k: merged[k] for k in TUNING_PARAMS if k in merged}
+    warmup = tuning.get("warmup_steps", 0)
+    if isinstance(warmup, bool) or not isinstance(warmup, int) or warmup < 0:
+        raise UsageError(
+            f"cell {cell.id}: params.transfer.warmup_steps must be an integer >= 0, got {warmup!r}"
+        )
     return spec, TransferSettings(**tuning)
 
 
@@ -136,6 +155,7 @@ def check_servo(cell: CellSpec) -> list[str]:
     from vsbench.methods import check_policy_options
     from vsbench.offsets import check_start_distribution, preset_ranges
     from vsbench.servo.control import ServoSettings
+    from vsbench.servo.perturbation import PERTURBED, perturbed_scene
     from vsbench.suites.spec import SuiteDataset
 
     try:
@@ -149,16 +169,23 @@ def check_servo(cell: CellSpec) -> list[str]:
                 if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                     raise UsageError(f"params.{name} must be a positive integer, got {value!r}")
         check_policy_options(method, params.get("options", {}))
-        if method.needs_depth:
-            transfer = params.get("transfer")
-            scene_name = transfer["scene"] if isinstance(transfer, dict) else SERVO_SCENE
-            if not getattr(plugins.get("scene", scene_name).obj, "renders_depth", False):
-                raise UsageError(
-                    f"method {params['method']} needs the reference image's depth; scene "
-                    f"{scene_name} cannot render depth"
-                )
+        transfer = params.get("transfer")
+        scene_name = transfer["scene"] if isinstance(transfer, dict) else SERVO_SCENE
+        if method.needs_depth and not getattr(
+            plugins.get("scene", scene_name).obj, "renders_depth", False
+        ):
+            raise UsageError(
+                f"method {params['method']} needs the reference image's depth; scene "
+                f"{scene_name} cannot render depth"
+            )
         for scenario in params.get("scenarios", DEFAULT_SCENARIOS):
-            preset_ranges(scenario)
+            if scenario != PERTURBED:
+                preset_ranges(scenario)
+                continue
+            try:
+                perturbed_scene(scene_name)
+            except UsageError as error:
+                raise UsageError(f"scenario {PERTURBED}: {error}") from None
         check_start_distribution(params.get("starts", DEFAULT_STARTS))
         ServoSettings(**params.get("servo", {}))
         for role, spec in params.get("data", {}).items():
@@ -242,6 +269,7 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
     from vsbench.atomic import write_json_atomic
     from vsbench.methods import weights_bytes
     from vsbench.servo.control import ServoSettings
+    from vsbench.servo.perturbation import PERTURBED, limits_of, perturbed_scene
     from vsbench.servo.plots import plot_run
     from vsbench.servo.render_pool import default_workers
     from vsbench.servo.runner import run_episodes
@@ -282,7 +310,6 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
         transfer = transfer_heads(fitted, pairs, artifact, settings=plan[1], seed=training_seed)
     policy = method.policy(artifact, **options)
     scene_name, randomization = servo_scene(prepared, params)
-    scene_cls = plugins.get("scene", scene_name).obj
     metrics = {"size_mb": MetricValue(value=weights_bytes(artifact) / 2**20)}
     starts = params.get("starts", DEFAULT_STARTS)
     runs: dict[str, Any] = {}
@@ -290,11 +317,15 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
     for scenario in params.get("scenarios", DEFAULT_SCENARIOS):
         stage(f"servo {scenario}")
         size = policy.image_size or int(params.get("size", profile.image_size))
+        perturbed = scenario == PERTURBED
+        scene_cls = (
+            perturbed_scene(scene_name) if perturbed else plugins.get("scene", scene_name).obj
+        )
         with scene_cls(seed=cell.seed, randomization=randomization, size=size) as scene:
             run = run_episodes(
                 scene,
                 policy,
-                scenario,
+                limits_of(scenario),
                 int(params.get("episodes", profile.episodes)),
                 settings,
                 seed=cell.seed,
@@ -302,6 +333,7 @@ def run_servo(prepared: PreparedCell, stage: Stage) -> Outcome:
                 # The images, and so the run, are the same for any number of render workers.
                 workers=default_workers(),
                 starts=starts,
+                perturbed=perturbed,
             )
         record = run.to_dict(traces=True)
         write_json_atomic(prepared.folder / f"servo-{scenario}.json", record)
