@@ -21,6 +21,7 @@ from vsbench.api import (
     load_networks,
     with_recipe,
 )
+from vsbench_classical.dvs import BLUR, INTERACTION, LEVELS, MU
 
 if TYPE_CHECKING:
     import numpy as np
@@ -146,10 +147,10 @@ class CnnDvs(Method):
         near_r: float = 0.035,
         near_photometric: float = 0.002,
         latch: bool = True,
-        interaction: str = "reference",
-        mu: float = 0.01,
-        blur: float = 0.0,
-        levels: int = 3,
+        interaction: str = INTERACTION,
+        mu: float = MU,
+        blur: float = BLUR,
+        levels: int = LEVELS,
         calibrate_bias: bool = True,
         symmetric: bool = True,
         precision: str = "auto",

@@ -12,6 +12,8 @@ if TYPE_CHECKING:
     import numpy as np
 
 INTERACTIONS = ("reference", "current", "mean")
+# The policy options' defaults, which cnn_dvs's near expert takes too.
+INTERACTION, MU, BLUR, LEVELS = "reference", 0.01, 0.0, 3
 
 DVS_RECIPES = {
     "vsbench": Recipe(
@@ -34,10 +36,10 @@ class DvsPolicy(Policy):
 
     def __init__(
         self,
-        interaction: str = "reference",
-        mu: float = 0.01,
-        blur: float = 0.0,
-        levels: int = 3,
+        interaction: str = INTERACTION,
+        mu: float = MU,
+        blur: float = BLUR,
+        levels: int = LEVELS,
         level_ratio: float = 0.05,
         patience: int = 5,
     ) -> None:
@@ -185,10 +187,10 @@ class Dvs(Method):
         self,
         artifact: Path | None = None,
         *,
-        interaction: str = "reference",
-        mu: float = 0.01,
-        blur: float = 0.0,
-        levels: int = 3,
+        interaction: str = INTERACTION,
+        mu: float = MU,
+        blur: float = BLUR,
+        levels: int = LEVELS,
         level_ratio: float = 0.05,
         patience: int = 5,
     ) -> DvsPolicy:
