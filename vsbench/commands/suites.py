@@ -14,7 +14,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     from vsbench.errors import UsageError
     from vsbench.leaderboard import table
-    from vsbench.leaderboard.publish import terminal_table
+    from vsbench.leaderboard.publish import summary_tables
     from vsbench.suites.executors import check_cell_resources
     from vsbench.suites.runner import run_suite
 
@@ -41,7 +41,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     board = table.build(outcome.spec, outcome.profile.name, outcome.results)
     console = Console(width=max(Console().width, 140))
-    console.print(terminal_table(board))
+    console.print(summary_tables(board))
     ran = len(outcome.results) - len(outcome.reused)
     results = "" if args.results is None else f" --results {args.results}"
     print(

@@ -150,11 +150,62 @@ def terminal_table(board: table.Leaderboard):  # -> rich.table.Table
         out.add_column(name, justify="center")
     for _, title, is_paper in header_cells(board):
         out.add_column(title, justify="right", style="dim" if is_paper else None)
-    best = board.best_row(board.primary_metric)
     for row in board.rows:
-        top = board.in_best_group(row) if board.ranked else row.cell == best
-        style = "bold" if top else ("red" if row.status != "ok" else None)
         # An interval on a line of its own under its value keeps the columns narrow.
         texts = [text.replace(" [", "\n[") for text in row_texts(board, row)]
-        out.add_row(row.cell, *lead_texts(board, row), *texts, style=style)
+        out.add_row(row.cell, *lead_texts(board, row), *texts, style=_row_style(board, row))
     return out
+
+
+def summary_tables(board: table.Leaderboard):  # -> rich.console.Group
+    """What the end of a suite run prints: each metric's value alone (no spread, interval or
+    paper column), one table per group of columns (a scenario's) where there are several, so
+    that a wide board fits a terminal; the columns without a group lead the first."""
+    from itertools import groupby
+
+    from rich.console import Group
+    from rich.table import Table
+
+    from vsbench.leaderboard.render import lead_columns, lead_texts
+
+    ungrouped = [key for key in board.columns if not board.metrics[key].group]
+    grouped = [key for key in board.columns if board.metrics[key].group]
+    runs = [
+        (group, list(keys))
+        for group, keys in groupby(grouped, key=lambda key: board.metrics[key].group)
+    ]
+    if len(runs) < 2:  # one table: a single group needs no title of its own
+        runs = [(None, list(board.columns))]
+    else:
+        runs[0] = (runs[0][0], ungrouped + runs[0][1])
+    tables = []
+    for group, keys in runs:
+        title = f"{board.name} (profile {board.profile})" + (f": {group}" if group else "")
+        out = Table(title=title, title_justify="left")
+        out.add_column("cell", no_wrap=True)
+        for name in lead_columns(board):
+            out.add_column(name, justify="center")
+        for key in keys:
+            metric = board.metrics[key]
+            label = metric.short if group and metric.group and metric.short else metric.label
+            unit = f" ({metric.unit})" if metric.unit else ""
+            out.add_column(f"{label}{unit} {table.ARROWS[metric.direction]}", justify="right")
+        for row in board.rows:
+            texts = [_value_text(board, row, key) for key in keys]
+            out.add_row(row.cell, *lead_texts(board, row), *texts, style=_row_style(board, row))
+        tables.append(out)
+    return Group(*tables)
+
+
+def _row_style(board: table.Leaderboard, row: table.Row) -> str | None:
+    """Bold for the best row (the best group on a ranked board), red for a failed one."""
+    best = board.best_row(board.primary_metric)
+    top = board.in_best_group(row) if board.ranked else row.cell == best
+    return "bold" if top else ("red" if row.status != "ok" else None)
+
+
+def _value_text(board: table.Leaderboard, row: table.Row, key: str) -> str:
+    if row.status != "ok":
+        return "failed"
+    measured = row.values.get(key)
+    return board.number(key, measured.value if measured is not None else None)
