@@ -16,26 +16,22 @@ def board_of(name: str) -> table.Leaderboard:
     row failed."""
     spec = load_spec(suite_files()[name][0])
     cells = spec.all_cells()
-    results = []
-    for i, cell in enumerate(cells):
-        failed = i == len(cells) - 1
-        metrics = {
-            key: MetricValue(value=(i + 1) + 0.01 * k, spread=0.005, n=20)
-            for k, key in enumerate(spec.columns)
-        }
-        results.append(
-            CellResult(
-                suite=spec.name,
-                suite_version=spec.version,
-                cell=cell.id,
-                profile="quick",
-                status="failed" if failed else "ok",
-                error="RuntimeError: synthetic" if failed else None,
-                metrics={} if failed else metrics,
-                git_commit="0123456789abcdef",
-                versions={"vsbench": "0.1.0"},
-            )
+    stamp = {"suite": spec.name, "suite_version": spec.version, "profile": "quick"}
+    stamp |= {"git_commit": "0123456789abcdef", "versions": {"vsbench": "0.1.0"}}
+    results = [
+        CellResult(
+            cell=cell.id,
+            status="ok",
+            metrics={
+                key: MetricValue(value=(i + 1) + 0.01 * k, spread=0.005, n=20)
+                for k, key in enumerate(spec.columns)
+            },
+            **stamp,
         )
+        for i, cell in enumerate(cells[:-1])
+    ]
+    failed = {"status": "failed", "error": "RuntimeError: synthetic"}
+    results.append(CellResult(cell=cells[-1].id, metrics={}, **failed, **stamp))
     return table.build(spec, "quick", results)
 
 
