@@ -111,6 +111,13 @@ def smoke_run_command(suite: Path, *extra: str) -> list[str]:
 
 
 @pytest.fixture(scope="session")
+def smoke_command() -> Callable[..., list[str]]:
+    """``smoke_command(suite, *extra)``: the argv of ``smoke_run_command``, for tests that start
+    the run themselves (to signal or kill it)."""
+    return smoke_run_command
+
+
+@pytest.fixture(scope="session")
 def smoke_run() -> Callable[..., Any]:
     """``smoke_run(suite, env, *extra)``: run ``smoke_run_command`` to its end; the finished
     process, its return code checked to be 0."""

@@ -199,14 +199,15 @@ def test_a_run_recomputes_exactly_what_an_edit_touches(tmp_path: Path, smoke_run
     assert counts(smoke_run(suite, env)) == (3, 0)
     trained = networks(home)
     assert len(trained) == 1  # the method's shared regressor
-    # Comments, docstrings and blank lines in both modules: every cell and network reused.
+    # Comments, docstrings and blank lines in both modules, and a new release of the same
+    # code: every cell and network reused. One run for both: either alone recomputing would
+    # show in its counts.
     for module, changes in COSMETIC.items():
         for old, new in changes:
             edit(package, module, old, new)
-    assert counts(smoke_run(suite, env)) == (0, 3)
-    # A new release of the same code: nothing reruns.
     install(site, version="0.2", files={})
     assert counts(smoke_run(suite, env)) == (0, 3)
+    assert networks(home) == trained
     # One token of the method's policy: its cell reruns, on the same shared network.
     edit(package, "method.py", "GAIN = 1.0", "GAIN = 0.5")
     assert counts(smoke_run(suite, env)) == (1, 2)

@@ -88,20 +88,33 @@ def test_a_bad_transfer_is_one_line_naming_it(transfer: dict, message: str) -> N
 def test_a_row_fine_tunes_on_arm_pairs_and_servos_the_arm(
     prepare_servo_cell: Callable[[str, str], Any], tmp_path: Path
 ) -> None:
-    from vsbench.suites.servo_task import run_servo
+    import dataclasses
+
+    from vsbench.suites.servo_task import _params, run_servo
 
     prepared = prepare_servo_cell("dr_ablation", "no_texture")
+    params = _params(prepared.cell, "smoke")
+    assert params["transfer"]["n"] == 100
+    assert params["episodes"] == 10  # the paper's count outside the quick profile
+    # The row as it stands, with shorter trainings, fewer arm pairs and fewer episodes: what is
+    # checked below is where each stage takes its counts and scene from, not how well the arm
+    # servos. 20 pairs leave one batch of 16 after the validation split; 3 episodes are not
+    # the smoke profile's 2, so the count seen is the cell's.
+    params["fit"] = {"epochs": 1, "finetune_epochs": 0}
+    params["transfer"] = {**params["transfer"], "n": 20, "epochs": 2}
+    params["episodes"] = 3
+    # Its profile_params stay: were the quick profile's laid over smoke's, 50 episodes would run.
+    cell = prepared.cell.model_copy(update={"params": params})
     stages: list[str] = []
-    metrics, provenance = run_servo(prepared, stages.append)
+    metrics, provenance = run_servo(dataclasses.replace(prepared, cell=cell), stages.append)
     assert stages == ["train", "transfer", "servo real"]
     assert provenance["scene"] == {"name": "ur10e", "randomization": {}}
-    assert provenance["transfer"]["pairs"] == 100 and provenance["transfer"]["fine_tuned"] == [
-        "lsd"
-    ]
+    assert provenance["transfer"]["pairs"] == 20 and provenance["transfer"]["fine_tuned"] == ["lsd"]
+    assert provenance["transfer"]["settings"]["epochs"] == 2
     tuned = json.loads((tmp_path / "transferred" / "lsd" / "train.json").read_text())
     assert tuned["provenance"]["heads_only"] is True
     run = json.loads((tmp_path / "servo-real.json").read_text())
     assert run["scene"]["arm"] == "ur10e" and run["scenario"] == "real"
     assert run["scene"]["randomization"]["texture"] is True  # the arm's world, not the training's
-    assert len(run["episodes"]) == 10  # the paper's count outside the quick profile
-    assert 0.0 <= metrics["real_blocked"].value <= 1.0 and metrics["real_blocked"].n == 10
+    assert len(run["episodes"]) == 3
+    assert 0.0 <= metrics["real_blocked"].value <= 1.0 and metrics["real_blocked"].n == 3

@@ -18,13 +18,16 @@ from vsbench.suites.results import read_result
 
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
 
-# The constant baseline, which finishes at once, and a training of many short epochs.
+# The constant baseline, which finishes at once, and a training of many short epochs: one
+# batch each, so that the signal comes with 7 epochs to go and a resumed run is cheap.
 SUITE = """
 include: SMOKE
 name: NAME
 cells:
   - {id: constant, task: constant}
-  - {id: ours_resnet18, encoder: ours_resnet18, params: {epochs: 8, finetune_epochs: 0}}
+  - id: ours_resnet18
+    encoder: ours_resnet18
+    params: {epochs: 8, finetune_epochs: 0, train_pairs: 16}
 matrix: null
 """
 
@@ -53,32 +56,17 @@ def write_suite(folder: Path, name: str) -> Path:
     return path
 
 
-def command(suite: Path) -> list[str]:
-    # No estimate: its probe line would stand before the one line these tests read.
-    return [
-        sys.executable,
-        "-m",
-        "vsbench.cli",
-        "suite",
-        "run",
-        str(suite),
-        "--profile",
-        "smoke",
-        "--no-estimate",
-    ]
-
-
 def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def start(suite: Path, env: dict[str, str], *extra: str) -> subprocess.Popen:
-    """Start the run in a process group of its own, as a terminal or a scheduler does."""
+def start(argv: list[str], env: dict[str, str]) -> subprocess.Popen:
+    """Start the run ``argv`` in a process group of its own, as a terminal or a scheduler does."""
     # Tests started in the background of a shell ignore SIGINT, and so would the run (vsbench
     # leaves an ignored signal ignored): give it the default action of a foreground command.
     ignored = signal.getsignal(signal.SIGINT) == signal.SIG_IGN
     return subprocess.Popen(
-        [*command(suite), *extra],
+        argv,
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -143,21 +131,31 @@ def check_interrupted(
     return stdout, stderr
 
 
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
-def test_interrupted_run_exits_128_plus_the_signal_and_resumes(env, home, tmp_path, signum):
+# Both signals stop a run through the same handler (``vsbench.interrupts``) and leave the state
+# that ``check_interrupted`` checks for each; resuming one of them shows that state resumes.
+@pytest.mark.parametrize(
+    ("signum", "resume"),
+    [(signal.SIGTERM, True), (signal.SIGINT, False)],
+    ids=["SIGTERM", "SIGINT"],
+)
+def test_interrupted_run_exits_128_plus_the_signal_and_resumes(
+    env, home, tmp_path, smoke_command, signum, resume
+):
     name = f"stopped_{signal.Signals(signum).name.lower()}"
     suite = write_suite(tmp_path, name)
     results = home / "results" / name / "smoke"
     before = set(home.glob("cells/*/run/best.safetensors"))
-    process = start(suite, env)
+    process = start(smoke_command(suite), env)
     run = wait_until_training(process, home, before)
     process.send_signal(signum)
     check_interrupted(process, signum, run, results)
     if signum == signal.SIGTERM:
         # Lightning's own line is kept, in the run's log rather than the terminal.
         assert "Received SIGTERM" in (run / "logs" / "lightning.log").read_text()
+    if not resume:
+        return
 
-    rerun = subprocess.run(command(suite), env=env, capture_output=True, text=True)
+    rerun = subprocess.run(smoke_command(suite), env=env, capture_output=True, text=True)
     assert rerun.returncode == 0, rerun.stderr
     assert "2 cells (1 ran, 1 cached)" in rerun.stdout
     assert read_result(run.parent / "result.json").status == "ok"
@@ -166,12 +164,12 @@ def test_interrupted_run_exits_128_plus_the_signal_and_resumes(env, home, tmp_pa
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads processes from /proc")
 @pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["SIGTERM", "SIGINT"])
-def test_interrupt_ends_the_process_pool(env, home, tmp_path, signum):
+def test_interrupt_ends_the_process_pool(env, home, tmp_path, smoke_command, signum):
     """As a scheduler or a terminal does: the signal goes to every process of the run."""
     name = f"pool_{signal.Signals(signum).name.lower()}"
     suite = write_suite(tmp_path, name)
     before = set(home.glob("cells/*/run/best.safetensors"))
-    process = start(suite, env, "--jobs", "2")
+    process = start(smoke_command(suite, "--jobs", "2"), env)
     run = wait_until_training(process, home, before)
     workers = descendants(process.pid)
     assert workers, "a pool of --jobs 2 has worker processes"

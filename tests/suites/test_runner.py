@@ -27,6 +27,9 @@ cells:
   - {{id: ours_resnet18, encoder: ours_resnet18, params: {{epochs: 1, finetune_epochs: 0}}}}
 matrix: null
 """
+# TINY with one batch per epoch (16 of the 64 smoke training pairs): the tests that only need a
+# training to run, or to be running, need no more.
+ONE_BATCH = TINY.replace("finetune_epochs: 0}}", "finetune_epochs: 0, train_pairs: 16}}")
 
 
 @pytest.fixture(scope="module")
@@ -120,7 +123,8 @@ def test_failing_cell_is_recorded_and_the_rest_go_on(env, tmp_path):
         "params: {{epochs: 1, finetune_epochs: 0}}", "params: {{epochs: 0}}"
     ).replace("name: tiny", "name: failing")
     suite = write_suite(tmp_path, text, "failing")
-    done = vsbench("suite", "run", str(suite), "--profile", "smoke", env=env)
+    # No estimate: its probe trains the failing cell's design, which tells nothing here.
+    done = vsbench("suite", "run", str(suite), "--profile", "smoke", "--no-estimate", env=env)
     assert done.returncode == 1
     assert "failed: ours_resnet18: UsageError: epochs must be >= 1" in done.stderr
     folder = Path(env["VSBENCH_HOME"]) / "results" / "failing" / "smoke"
@@ -128,7 +132,7 @@ def test_failing_cell_is_recorded_and_the_rest_go_on(env, tmp_path):
     failed = read_result(folder / "ours_resnet18.json")
     assert failed.status == "failed" and "epochs must be >= 1" in failed.error
     # A failed cell is not cached: the next run tries it again.
-    rerun = vsbench("suite", "run", str(suite), "--profile", "smoke", env=env)
+    rerun = vsbench("suite", "run", str(suite), "--profile", "smoke", "--no-estimate", env=env)
     assert rerun.returncode == 1 and "1 ran, 1 cached" in rerun.stdout
 
 
@@ -147,10 +151,8 @@ def wait_for(
         time.sleep(0.1)
 
 
-def test_killed_run_keeps_finished_cells_and_resumes(env, tmp_path):
-    text = TINY.replace("name: tiny", "name: killed").replace(
-        "epochs: 1, finetune_epochs: 0", "epochs: 10, finetune_epochs: 0"
-    )
+def test_killed_run_keeps_finished_cells_and_resumes(env, tmp_path, smoke_command):
+    text = ONE_BATCH.replace("name: tiny", "name: killed").replace("epochs: 1,", "epochs: 10,")
     suite = write_suite(tmp_path, text, "killed")
     home = Path(env["VSBENCH_HOME"])
     folder = home / "results" / "killed" / "smoke"
@@ -159,7 +161,7 @@ def test_killed_run_keeps_finished_cells_and_resumes(env, tmp_path):
     log = tmp_path / "stderr.txt"
     with open(log, "w") as stderr:
         process = subprocess.Popen(
-            [sys.executable, "-m", "vsbench.cli", "suite", "run", str(suite), "--profile", "smoke"],
+            smoke_command(suite),
             env=env,
             stdout=subprocess.DEVNULL,
             stderr=stderr,
@@ -184,7 +186,7 @@ def test_killed_run_keeps_finished_cells_and_resumes(env, tmp_path):
 
 
 def test_jobs_run_cells_in_processes(env, tmp_path):
-    suite = write_suite(tmp_path, TINY.replace("name: tiny", "name: parallel"), "parallel")
+    suite = write_suite(tmp_path, ONE_BATCH.replace("name: tiny", "name: parallel"), "parallel")
     outcome = run_suite(str(suite), "smoke", jobs=2)
     assert [r.status for r in outcome.results] == ["ok", "ok"]
 

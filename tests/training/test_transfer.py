@@ -21,13 +21,17 @@ SIZE = 32
 
 @pytest.fixture(scope="module")
 def artifact(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """An lsd_only artifact whose network learned on synthetic pairs."""
+    """An lsd_only artifact whose network trained on synthetic pairs: two batches, since what
+    the tests check is which weights a transfer changes and what it writes, not how well the
+    network it starts from had learned."""
     folder = tmp_path_factory.mktemp("artifact")
     train(
         "ours_resnet18",
-        SyntheticPairs(160, SIZE, seed=1),
+        SyntheticPairs(32, SIZE, seed=1),
         folder / "lsd",
         schedule=get_profile("smoke").training,
+        epochs=1,
+        finetune_epochs=0,
         progress=False,
     )
     (folder / ARTIFACT_FILE).write_text(

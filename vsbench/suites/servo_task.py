@@ -169,6 +169,10 @@ def check_servo(cell: CellSpec) -> list[str]:
                 if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                     raise UsageError(f"params.{name} must be a positive integer, got {value!r}")
         check_policy_options(method, params.get("options", {}))
+        from vsbench.profiles import get_profile
+
+        # First: the scene checks below read the transfer's scene, which this requires.
+        transfer_plan(cell, params, get_profile("quick"))
         transfer = params.get("transfer")
         scene_name = transfer["scene"] if isinstance(transfer, dict) else SERVO_SCENE
         if method.needs_depth and not getattr(
@@ -192,9 +196,6 @@ def check_servo(cell: CellSpec) -> list[str]:
             SuiteDataset(**{"role": "train", **spec})
             if role not in method.datasets:
                 raise UsageError(f"method {params['method']} does not train on '{role}' data")
-        from vsbench.profiles import get_profile
-
-        transfer_plan(cell, params, get_profile("quick"))
     except (UsageError, TypeError, ValueError) as exc:
         return [str(exc).splitlines()[0]]
     return []
