@@ -50,11 +50,47 @@ def test_the_eta_is_the_estimate_scaled_by_the_finished_cells(clock):
 
 def test_a_running_training_counts_with_its_own_eta(clock):
     shown = plain(2)
-    shown.set_estimate(RunEstimate({"a": CellEstimate(100, 10), "b": CellEstimate(50)}, {}))
+    shown.set_estimate(RunEstimate({"a": CellEstimate(100, 10, 30.0), "b": CellEstimate(50)}, {}))
     shown.stage("a", "train")
+    clock.now += 5
     shown.progress("a", TrainProgress(1, 2, 10, 100, 30.0, eta_s=400.0))
-    # a: its training's 400 s and 10 s of scoring after it; b: 50 s.
+    # a: its training's 400 s and 10 s of scoring after it; b: 50 s. It trains at the rate the
+    # estimate assumed, so nothing is rescaled.
+    assert shown.ratio() == pytest.approx(1.0)
     assert shown.remaining_s() == pytest.approx(400 + 10 + 50)
+
+
+def test_a_training_faster_than_the_probe_said_rescales_what_is_left_while_it_runs(clock):
+    # As when other processes slowed the probe: the estimate assumed 25 samples/s, the
+    # training runs at 100.
+    shown = plain(3)
+    shown.set_estimate(RunEstimate({c: CellEstimate(400, 0, 25.0) for c in ("a", "b", "c")}, {}))
+    assert shown.remaining_s() == pytest.approx(1200)
+    shown.stage("a", "train")
+    clock.now += 90
+    shown.progress("a", TrainProgress(1, 1, 90, 100, 100.0, eta_s=10.0))
+    ratio = (90 + PRIOR_S) / (4 * 90 + PRIOR_S)
+    assert shown.ratio() == pytest.approx(ratio)
+    assert shown.remaining_s() == pytest.approx(10 + 2 * 400 * ratio)
+    # Its last report: the finished cells tell from then on.
+    shown.progress("a", TrainProgress(1, 1, 100, 100, 100.0, eta_s=0.0, done=True))
+    assert shown.ratio() == pytest.approx(1.0)
+
+
+def test_a_dataset_rendered_faster_than_estimated_rescales_the_cells(clock):
+    shown = plain(2)
+    shown.set_estimate(
+        RunEstimate({"a": CellEstimate(300), "b": CellEstimate(300)}, {"lsd": 400, "cached": 0})
+    )
+    shown.stage("data", "dataset cached")
+    clock.now += 1  # found in the cache: tells nothing
+    shown.stage("data", "dataset lsd")
+    clock.now += 100
+    assert shown.remaining_s() == pytest.approx(300 + 600)  # lsd's 400 s less 100 elapsed
+    shown.finished_data()
+    ratio = (100 + PRIOR_S) / (400 + PRIOR_S)
+    assert shown.ratio() == pytest.approx(ratio)
+    assert shown.remaining_s() == pytest.approx(600 * ratio)
 
 
 def test_without_an_estimate_each_cell_left_counts_the_mean_so_far(clock):
@@ -101,6 +137,7 @@ def test_the_terminal_rows_show_the_cell_progress_and_drop_the_finished_data(clo
     shown.set_estimate(RunEstimate({"a": CellEstimate(100), "b": CellEstimate(100)}, {"test": 5}))
     shown.stage("data", "dataset test")
     assert any("dataset test" in shown.detail(task.id) for task in shown.bar.tasks)
+    clock.now += 5  # as long as estimated: the ETA below is the estimate's
     shown.finished_data()
     shown.stage("a", "train")
     shown.progress("a", TrainProgress(1, 2, 40, 375, 186.0, 95.0))

@@ -7,9 +7,12 @@ plain lines: one per stage, a running training's progress at most every ``plain_
 seconds and when it ends, and one per finished cell.
 
 The ETA is the estimated seconds of what is left (``vsbench.suites.estimate``), scaled by how
-the cells that finished compare with their estimates; a running training counts with its own
-ETA. Without an estimate (``--no-estimate``) each cell left counts the mean time of those that
-ran.
+the run's measured speed compares with the estimate's: the cells and datasets that finished
+against their estimates, and each running training's samples/s against the rate the estimate
+assumed for it (so an estimate measured while other processes slowed the probe corrects itself
+within a training's first reports, not only when a cell ends); a running training counts with
+its own ETA. Without an estimate (``--no-estimate``) each cell left counts the mean time of
+those that ran.
 """
 
 from __future__ import annotations
@@ -80,7 +83,8 @@ class Display:
         self.finished_cells: set[str] = set()
         self.data_done: set[str] = set()
         self.data_finished = False
-        # Over the finished cells that ran (not cached): their seconds, and their estimates.
+        # Over the finished cells that ran (not cached) and the datasets rendered: their
+        # seconds, and their estimates.
         self.actual_s = 0.0
         self.estimated_s = 0.0
         self.ran = 0
@@ -132,7 +136,7 @@ class Display:
         if state is not None and state.stage == stage:
             return
         if cell == DATA and state is not None:
-            self.data_done.add(_dataset_name(state.stage))
+            self._dataset_done(state, now)
         if state is None:
             task = self.bar.add_task(f"  {cell}", total=None)
             self.running[cell] = _Running(stage, now, now, task, printed=now)
@@ -161,7 +165,7 @@ class Display:
         """Every dataset is ready: the data row goes."""
         state = self.running.pop(DATA, None)
         if state is not None:
-            self.data_done.add(_dataset_name(state.stage))
+            self._dataset_done(state, time.perf_counter())
             if state.task is not None:
                 self.bar.remove_task(state.task)
         self.data_finished = True
@@ -189,6 +193,16 @@ class Display:
         if self.terminal:
             self.console.print(f"  {cell}: {how}", highlight=False)
 
+    def _dataset_done(self, state: _Running, now: float) -> None:
+        """The data stage's dataset is ready: one more measure of how the estimate is going,
+        where it estimated rendering (a dataset found in the cache tells nothing)."""
+        name = _dataset_name(state.stage)
+        self.data_done.add(name)
+        estimated = self.estimate.data.get(name, 0.0) if self.estimate is not None else 0.0
+        if estimated > 0:
+            self.actual_s += now - state.stage_started
+            self.estimated_s += estimated
+
     # ------------------------------------------------------------------ the ETA
 
     def _cell_estimate(self, cell: str) -> float | None:
@@ -197,8 +211,28 @@ class Display:
         return self.estimate.cells[cell].total_s
 
     def ratio(self) -> float:
-        """Actual over estimated seconds of the cells that ran: how the estimate is going."""
-        return (self.actual_s + PRIOR_S) / (self.estimated_s + PRIOR_S)
+        """Actual over estimated seconds: how the estimate is going. Over the cells that ran and
+        the datasets rendered, and over the training time of each running training, counted at
+        what the estimate's rate would have made of it (its measured samples/s over the rate
+        the estimate assumed): the time it has trained, had it run at the estimate's rate, would
+        have done ``measured / assumed`` times less."""
+        actual, estimated = self.actual_s, self.estimated_s
+        now = time.perf_counter()
+        for cell, state in list(self.running.items()):
+            progress = state.progress
+            assumed = self.estimate.cells.get(cell) if self.estimate is not None else None
+            if (
+                progress is None
+                or progress.done
+                or not progress.samples_per_s
+                or assumed is None
+                or not assumed.samples_per_s
+            ):
+                continue
+            trained = now - state.stage_started
+            actual += trained
+            estimated += trained * progress.samples_per_s / assumed.samples_per_s
+        return (actual + PRIOR_S) / (estimated + PRIOR_S)
 
     def _left_in_cell(self, cell: str, state: _Running, now: float, fallback: float) -> float:
         """Seconds a running cell still needs."""

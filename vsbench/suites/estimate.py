@@ -175,6 +175,9 @@ class CellEstimate:
 
     train_s: float = 0.0
     after_s: float = 0.0
+    # The training speed this assumed (the probe's, Lightning's loop included), where the cell
+    # trains: the live ETA compares a running training's measured speed with it.
+    samples_per_s: float | None = None
 
     @property
     def total_s(self) -> float:
@@ -263,6 +266,7 @@ def estimate_seconds(plan: RunPlan, rates: Rates) -> RunEstimate:
             cells[work.cell] = CellEstimate(after_s=CONSTANT_CELL_S)
             continue
         train_s = after_s = 0.0
+        samples_per_s = None
         design = rates.designs.get(work.design) if work.design is not None else None
         shared = work.training is not None and work.training in trained
         if work.training is not None:
@@ -275,6 +279,7 @@ def estimate_seconds(plan: RunPlan, rates: Rates) -> RunEstimate:
                 + work.epochs * design.checkpoint_s
                 + CELL_OVERHEAD_S
             )
+            samples_per_s = work.design.batch_size / (design.train_batch_s + STEP_OVERHEAD_S)
         if design is not None and work.test_samples:
             after_s += (
                 work.test_samples * design.eval_sample_s
@@ -289,7 +294,7 @@ def estimate_seconds(plan: RunPlan, rates: Rates) -> RunEstimate:
             step_s = render_s + (SERVO_FORWARDS * design.eval_sample_s if design else 0.0)
             train_s += work.render_pairs * pair_s
             after_s += work.servo_steps * step_s + (render.scene_s if render else 0.0)
-        cells[work.cell] = CellEstimate(train_s=train_s, after_s=after_s)
+        cells[work.cell] = CellEstimate(train_s, after_s, samples_per_s)
     cached = tuple(w.cell for w in plan.cells if w.cached)
     return RunEstimate(cells=cells, data=data, cached=cached)
 
