@@ -442,6 +442,28 @@ def test_cnn_switch_reuses_the_networks_it_trained(
         assert (out / network / "best.safetensors").read_bytes() == ours
 
 
+def test_the_training_plan_lists_the_networks_fit_trains(
+    artifact: Path, data: dict[str, Path], tmp_path: Path
+) -> None:
+    """The guide's plan: cnn_switch's three networks, which the estimate counts once for both
+    methods, as the fits share them."""
+    from vsbench import plugins
+    from vsbench.api import get_profile, recording
+    from vsbench.plans import training_signatures
+
+    with recording() as used:
+        plugins.get("method", "soft_switch").obj().fit(
+            data, tmp_path / "soft", profile=get_profile("smoke"), encoder="ours_smallnet", **FAST
+        )
+
+    def planned(method: str) -> dict[str, str]:
+        plan = plugins.training_plan(method)(dict(FAST), profile=get_profile("smoke"), seed=0)
+        return training_signatures(plan, {"lsd": "L", "ssd": "S"}, "ours_smallnet")
+
+    assert len(planned("soft_switch")) == len(set(used)) == 3
+    assert planned("soft_switch") == planned("cnn_switch")
+
+
 def _observation(current: np.ndarray, references: np.ndarray, episodes: list[int]) -> Any:
     from vsbench.api import Observation
 

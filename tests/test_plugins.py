@@ -1,4 +1,5 @@
 import json
+import re
 import subprocess
 import sys
 import textwrap
@@ -123,6 +124,43 @@ def test_throwaway_plugin_registers_and_leaves(add_plugin):
     plugins.host().unregister_plugin("throwaway")
     assert "little" not in plugins.registries()["backbone"]
     plugins.host().register_plugin(backbone_plugin("little"), "throwaway")
+
+
+def plan_plugin(method: str, plan: object) -> types.SimpleNamespace:
+    @hookimpl
+    def register_training_plans(register):
+        register(method, plan)
+
+    return types.SimpleNamespace(register_training_plans=register_training_plans)
+
+
+def test_a_training_plan_is_found_by_its_method(add_plugin):
+    def plan(settings, *, profile, seed):
+        return []
+
+    assert plugins.training_plan("planned_method") is None
+    add_plugin(plan_plugin("planned_method", plan), "planner")
+    assert plugins.training_plan("planned_method") is plan
+    # The builtins plan their learned methods and their classical ones.
+    assert plugins.training_plan("cnn_switch") is not None
+    assert plugins.training_plan("dvs")({}, profile=None, seed=0) == []
+
+
+def test_a_plan_that_is_not_a_function_or_planned_twice_is_refused(add_plugin):
+    add_plugin(plan_plugin("lsd_only", [1, 2]), "listy")
+    with pytest.raises(PluginError, match=r"plugin 'listy' registered training plan \[1, 2\] for"):
+        plugins.registries()
+    plugins.host().unregister_plugin("listy")
+    add_plugin(plan_plugin("lsd_only", lambda settings, *, profile, seed: []), "again")
+    with pytest.raises(PluginError) as error:
+        plugins.registries()
+    # Both plugins named, whichever loaded first.
+    message = re.fullmatch(
+        r"plugin '(\w+)' registered a training plan for method 'lsd_only', which plugin "
+        r"'(\w+)' already planned",
+        str(error.value),
+    )
+    assert message is not None and set(message.groups()) == {"again", "methods"}
 
 
 def test_suite_path_must_exist(add_plugin, tmp_path):

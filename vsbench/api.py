@@ -51,6 +51,7 @@ from vsbench.models.head import Head
 from vsbench.network_policy import Network, NetworkPolicy, fast_precision, load_networks
 from vsbench.notices import notice
 from vsbench.offsets import offset_pose
+from vsbench.plans import PlannedTraining, plan_switch_networks
 from vsbench.profiles import Profile, TrainingSchedule, get_profile
 from vsbench.recipes import Recipe
 from vsbench.scenes import Motion, Randomization, Scene
@@ -74,6 +75,7 @@ _LAZY: dict[str, str] = {
     "shared_training": "vsbench.training.shared",
     "shared_pose_training": "vsbench.training.shared",
     "shared_joint_training": "vsbench.training.shared",
+    "recording": "vsbench.training.shared",
     # the builtin recipes' training blocks: their settings, the switches' LSD-then-SSD pair
     "DEFAULT_ENCODER": "vsbench.training.pose_recipes",
     "VSBENCH_FIT": "vsbench.training.pose_recipes",
@@ -162,6 +164,7 @@ __all__ = [
     "Network",
     "NetworkPolicy",
     "Observation",
+    "PlannedTraining",
     "PluginError",
     "Policy",
     "Profile",
@@ -188,6 +191,7 @@ __all__ = [
     "locked",
     "notice",
     "offset_pose",
+    "plan_switch_networks",
     "vsbench_home",
     "weights_bytes",
     "widen_conv",

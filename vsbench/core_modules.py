@@ -103,6 +103,7 @@ ORCHESTRATING: frozenset[str] = frozenset(
         "vsbench.leaderboard.success",
         "vsbench.leaderboard.table",
         "vsbench.notices",
+        "vsbench.plans",  # what a fit will train, declared for the estimate
         "vsbench.plugins",
         "vsbench.profiles",
         "vsbench.provenance",

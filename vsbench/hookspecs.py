@@ -54,6 +54,18 @@ def register_methods(register: Register) -> None:
 
 
 @hookspec
+def register_training_plans(register: Register) -> None:
+    """Register, for a method, the trainings its ``fit`` will do, so that a suite run's
+    estimate prices each shared training once (optional: a method with no plan is priced as one
+    network on all its training sets).
+
+    Call ``register(method_name, plan)`` with ``plan(settings, *, profile, seed)`` returning a list of
+    ``vsbench.api.PlannedTraining``; ``settings`` are the keyword arguments ``fit`` receives
+    besides ``profile``, ``encoder`` and ``seed``.
+    """
+
+
+@hookspec
 def register_scenes(register: Register) -> None:
     """Register simulated scenes that render image pairs at camera poses.
 

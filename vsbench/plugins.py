@@ -25,6 +25,7 @@ from vsbench.models.backbone import Backbone
 from vsbench.models.fusion import Fusion
 from vsbench.models.head import Head
 from vsbench.notices import notice
+from vsbench.plans import TrainingPlan
 from vsbench.registry import EncoderView, Registry
 from vsbench.scenes import Scene
 from vsbench.suites.executors import Executor
@@ -55,6 +56,7 @@ class Registries:
 
     by_kind: dict[str, Registry[Any]]
     suite_paths: list[SuitePath] = field(default_factory=list)
+    training_plans: dict[str, TrainingPlan] = field(default_factory=dict)  # by method name
     plugins: dict[str, str] = field(default_factory=dict)  # name -> where it came from
     blocked: list[str] = field(default_factory=list)
 
@@ -161,8 +163,27 @@ class PluginHost:
                 result.suite_paths.append(SuitePath(path, _plugin))
 
             self._call(impl, "register_suite_paths", register_path)
+        planned_by: dict[str, str] = {}
+        for impl in self._impls("register_training_plans"):
+
+            def register_plan(method: str, plan: Any, _plugin: str = impl.plugin_name) -> None:
+                if not callable(plan):
+                    raise PluginError(
+                        f"plugin '{_plugin}' registered training plan {plan!r} for method "
+                        f"'{method}': a plan is a function plan(settings, *, profile, seed)"
+                    )
+                if method in result.training_plans:
+                    raise PluginError(
+                        f"plugin '{_plugin}' registered a training plan for method '{method}', "
+                        f"which plugin '{planned_by[method]}' already planned"
+                    )
+                result.training_plans[method] = plan
+                planned_by[method] = _plugin
+
+            self._call(impl, "register_training_plans", register_plan)
         given = {entry.plugin for registry in by_kind.values() for entry in registry}
         given |= {suite_path.plugin for suite_path in result.suite_paths}
+        given |= set(planned_by.values())
         for name in self._origins:
             if name not in given:
                 notice(
@@ -266,6 +287,11 @@ def registries() -> Registries:
 def get(kind: str, name: str) -> Any:
     """The entry of ``kind`` called ``name`` (``kind`` is singular: backbone, encoder, ...)."""
     return registries()[kind].get(name)
+
+
+def training_plan(method: str) -> TrainingPlan | None:
+    """The training plan registered for method ``method``, or None where it has none."""
+    return registries().training_plans.get(method)
 
 
 def plugin_files() -> dict[Path, str]:

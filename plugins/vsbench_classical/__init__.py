@@ -16,3 +16,12 @@ def register_methods(register: Register) -> None:
 
     for method in (Dvs, PbvsFeatures, CnnDvs):
         register(method.name, method)
+
+
+@hookimpl
+def register_training_plans(register: Register) -> None:
+    from vsbench_classical.plans import cnn_dvs, trains_nothing
+
+    register("cnn_dvs", cnn_dvs)
+    register("dvs", trains_nothing)
+    register("pbvs_features", trains_nothing)

@@ -9,3 +9,10 @@ def register_methods(register: Register) -> None:
     from vsbench_maml.method import MetaSwitch
 
     register(MetaSwitch.name, MetaSwitch)
+
+
+@hookimpl
+def register_training_plans(register: Register) -> None:
+    from vsbench_maml.plans import meta_switch
+
+    register("meta_switch", meta_switch)

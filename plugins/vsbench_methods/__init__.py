@@ -11,3 +11,11 @@ def register_methods(register: Register) -> None:
 
     for method in (LsdOnly, Comb, VanillaSwitch, CnnSwitch, ImplicitSwitch):
         register(method.name, method)
+
+
+@hookimpl
+def register_training_plans(register: Register) -> None:
+    from vsbench_methods import plans
+
+    for name in ("lsd_only", "comb", "vanilla_switch", "cnn_switch", "implicit_switch"):
+        register(name, getattr(plans, name))

@@ -14,6 +14,7 @@ from vsbench.suites.estimate import (
     RenderRates,
     RunEstimate,
     RunPlan,
+    TrainingWork,
     estimate_seconds,
 )
 
@@ -37,9 +38,7 @@ def test_a_regression_cell_is_its_batches_samples_and_builds():
         "ours",
         "regression",
         design=DESIGN,
-        epochs=2,
-        train_batches=100,
-        eval_samples=1000,
+        trainings=(TrainingWork(DESIGN, epochs=2, batches=100, eval_samples=1000),),
         test_samples=2000,
     )
     cell = estimate_seconds(RunPlan([work], []), RATES).cells["ours"]
@@ -54,7 +53,7 @@ def test_a_regression_cell_is_its_batches_samples_and_builds():
 
 def test_cached_cells_and_rendered_datasets_are_free():
     cells = [
-        CellWork("cached", "regression", cached=True, design=DESIGN, train_batches=10**6),
+        CellWork("cached", "regression", True, DESIGN, (TrainingWork(DESIGN, 1, 10**6),)),
         CellWork("constant", "constant"),
     ]
     data = [DataWork("train", "scene", pairs=0)]
@@ -84,7 +83,7 @@ def test_a_servo_cell_adds_its_steps_and_extra_data():
         "lsd_only",
         "servo",
         design=DESIGN,
-        train_batches=10,
+        trainings=(TrainingWork(DESIGN, batches=10),),
         servo_steps=4000,
         render_key="scene",
         render_pairs=500,
@@ -158,8 +157,10 @@ def test_the_plan_of_the_smoke_suite(tmp_path, monkeypatch):
     trained = plan.cells[1]
     t = profile.training
     epochs = t.epochs + t.finetune_epochs
-    assert trained.train_batches == epochs * -(-profile.pairs["train"] // t.batch_size)
-    assert trained.eval_samples == epochs * profile.pairs["val"]
+    (training,) = trained.trainings
+    assert training.batches == epochs * -(-profile.pairs["train"] // t.batch_size)
+    assert training.eval_samples == epochs * profile.pairs["val"]
+    assert training.shared is None  # a regression cell's training is its own
     assert trained.test_samples == est.TEST_PASSES * profile.pairs["test"]
     assert trained.design.batch_size == t.batch_size and not trained.design.frozen_stem
     assert {d.name: d.pairs for d in plan.data} == profile.pairs  # nothing rendered yet
@@ -167,14 +168,28 @@ def test_the_plan_of_the_smoke_suite(tmp_path, monkeypatch):
 
 
 def test_cells_that_share_a_training_pay_for_it_once():
-    def servo(cell: str, training: str) -> CellWork:
-        return CellWork(cell, "servo", design=DESIGN, train_batches=10, training=training)
+    def servo(cell: str, *shared: str | None) -> CellWork:
+        trainings = tuple(TrainingWork(DESIGN, 1, 10, shared=s) for s in shared)
+        return CellWork(cell, "servo", design=DESIGN, trainings=trainings)
 
-    plan = RunPlan([servo("a", "lsd"), servo("b", "lsd"), servo("c", "other")], [])
+    plan = RunPlan(
+        [
+            servo("a", "lsd"),
+            servo("b", "lsd"),
+            servo("c", "other"),
+            servo("switch", "lsd", "ssd"),  # pays for its SSD regressor alone
+            servo("own", None),
+            servo("own_again", None),  # a cell's own training is never shared
+        ],
+        [],
+    )
     cells = estimate_seconds(plan, RATES).cells
-    assert cells["a"].train_s > 0
+    one = cells["a"].train_s
+    assert one > 0
     assert cells["b"].train_s == 0.0
-    assert cells["c"].train_s == cells["a"].train_s
+    assert cells["c"].train_s == one
+    assert cells["switch"].train_s == pytest.approx(one)
+    assert cells["own"].train_s == cells["own_again"].train_s == one
 
 
 def test_the_plan_of_servo_recipe_follows_its_recipes_and_episodes(tmp_path, monkeypatch):
@@ -195,13 +210,45 @@ def test_the_plan_of_servo_recipe_follows_its_recipes_and_episodes(tmp_path, mon
     cells3 = est.plan_run(load_spec(find_suite("servo_recipe")), profile).cells
     assert {c.render_workers for c in cells3} == {3}
     # The two run-time corrections change the policy, not the training: one training.
-    assert cells["paper"].training == cells["bias_calibration"].training
-    assert cells["paper"].training == cells["symmetric_estimate"].training
-    assert len({c.training for c in cells.values()}) == 4
+    (paper,) = cells["paper"].trainings
+    assert paper.shared is not None
+    assert cells["bias_calibration"].trainings == cells["symmetric_estimate"].trainings == (paper,)
+    assert len({c.trainings for c in cells.values()}) == 4
     # The longer schedule: 4 epochs and the profile's fine-tune epoch.
     t = profile.training
-    assert cells["paper"].epochs == t.epochs + t.finetune_epochs
-    assert cells["longer_schedule"].epochs == 4 + t.finetune_epochs
+    assert paper.epochs == t.epochs + t.finetune_epochs
+    assert cells["longer_schedule"].trainings[0].epochs == 4 + t.finetune_epochs
+
+
+def test_the_plan_of_switching_prices_each_shared_network_once(tmp_path, monkeypatch):
+    from vsbench.profiles import get_profile
+    from vsbench.suites.runner import find_suite
+    from vsbench.suites.spec import load_spec
+
+    monkeypatch.setenv("VSBENCH_HOME", str(tmp_path))
+    profile = get_profile("quick")
+    spec = load_spec(find_suite("switching"))
+    cells = {c.cell: c for c in est.plan_run(spec, profile, seeds=2).cells}
+
+    def shared(cell: str) -> list[str | None]:
+        return [t.shared for t in cells[cell].trainings]
+
+    lsd = shared("lsd_only")[0]
+    # The LSD regressor of lsd_only (4 epochs) is the switches', meta_switch's warm start and
+    # cnn_dvs's far expert; the SSD regressor is both switches'.
+    assert shared("vanilla_switch")[0] == shared("cnn_switch")[0] == lsd
+    assert shared("meta_switch")[0] == shared("cnn_dvs")[0] == lsd
+    assert shared("vanilla_switch")[1] == shared("cnn_switch")[1] != lsd
+    assert shared("meta_switch")[1] is None  # its meta-training is its own
+    assert len(cells["cnn_switch"].trainings) == 3 and not cells["dvs"].trainings
+    # comb and implicit_switch train their own networks on LSD + SSD, for 2 epochs.
+    assert len({*shared("comb"), *shared("implicit_switch"), lsd}) == 3
+    # A second seed trains its own networks, shared again among its rows.
+    assert shared("lsd_only.seed1")[0] not in {lsd, None}
+    assert shared("cnn_switch.seed1")[0] == shared("lsd_only.seed1")[0]
+    signatures = {t.shared for c in cells.values() for t in c.trainings if t.shared}
+    # Per seed: LSD, SSD, classifier, comb, joint.
+    assert len(signatures) == 2 * 5
 
 
 class _Clock:

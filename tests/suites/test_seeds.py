@@ -155,8 +155,9 @@ def test_the_estimate_plans_every_seed_as_its_own_training(home: Path) -> None:
     # The rows that train nothing keep their one seed.
     assert len(works) == sum(cell.seeds or 2 for cell in spec.all_cells()) == 18
     assert "dvs.seed1" not in works and "cnn_dvs.seed1" in works
-    assert works["lsd_only"].training is not None
-    assert works["lsd_only"].training != works["lsd_only.seed1"].training
+    (seed0,), (seed1,) = works["lsd_only"].trainings, works["lsd_only.seed1"].trainings
+    assert seed0.shared is not None and seed1.shared is not None
+    assert seed0.shared != seed1.shared
     assert works["lsd_only.seed1"].train_batches == works["lsd_only"].train_batches > 0
 
 

@@ -30,6 +30,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
+from vsbench.plans import PlannedTraining, training_signatures
+
 if TYPE_CHECKING:
     from vsbench.profiles import Profile
     from vsbench.suites.spec import CellSpec, SuiteDataset, SuiteSpec
@@ -121,24 +123,37 @@ class Rates:
 
 
 @dataclass(frozen=True)
+class TrainingWork:
+    """One network a cell trains, in the units the probe times."""
+
+    design: Design
+    epochs: int = 0
+    batches: int = 0  # optimizer steps over all epochs
+    eval_samples: int = 0  # forward-only samples during training (validation passes)
+    # What decides the network (``vsbench.plans.training_signatures``): the trainings of one
+    # run with the same signature are one shared training, paid for once. None: the cell's own.
+    shared: str | None = None
+
+
+@dataclass(frozen=True)
 class CellWork:
     """What one cell does, in the units the probe times."""
 
     cell: str
     task: str
     cached: bool = False
-    design: Design | None = None
-    epochs: int = 0
-    train_batches: int = 0  # optimizer steps over all epochs
-    eval_samples: int = 0  # forward-only samples during training (validation passes)
+    design: Design | None = None  # the design of its forward passes (scoring, servo steps)
+    trainings: tuple[TrainingWork, ...] = ()
     test_samples: int = 0  # forward-only samples after training (the test set)
     servo_steps: int = 0  # closed-loop steps: scenarios × episodes × steps
     render_key: str | None = None  # the scene size its servo steps and extra data render at
     render_pairs: int = 0  # pairs of its own extra datasets still to render
     render_workers: int = 1  # processes its servo steps render in
-    # What its fit trains (method, encoder, data and fit settings): cells of one run with the
-    # same training pay for it once, as the builtin methods share such trainings.
-    training: str | None = None
+
+    @property
+    def train_batches(self) -> int:
+        """Optimizer steps over all its trainings, shared ones included."""
+        return sum(t.batches for t in self.trainings)
 
 
 @dataclass(frozen=True)
@@ -163,8 +178,11 @@ class RunPlan:
         """The distinct designs of the cells that will run, in order of first use."""
         seen: dict[Design, None] = {}
         for work in self.cells:
-            if not work.cached and work.design is not None:
-                seen.setdefault(work.design, None)
+            if work.cached:
+                continue
+            for design in (work.design, *(t.design for t in work.trainings)):
+                if design is not None:
+                    seen.setdefault(design, None)
         return list(seen)
 
 
@@ -240,10 +258,10 @@ def estimate_seconds(plan: RunPlan, rates: Rates) -> RunEstimate:
       test samples at the design's forward time, building the model and writing a checkpoint
       each epoch, then building it again, reading the checkpoint and ``SINGLE_FORWARDS``
       single-pair forwards to score, and ``CELL_OVERHEAD_S``;
-    - a servo cell: the same for its fit, plus each closed-loop step (one render over its
-      render workers, and ``SERVO_FORWARDS`` pairs at the batched forward time) and its extra
-      datasets' pairs; a fit whose ``training`` an earlier
-      cell of the plan has is not counted again;
+    - a servo cell: the same for each training of its fit, plus each closed-loop step (one
+      render over its render workers, and ``SERVO_FORWARDS`` pairs at the batched forward
+      time) and its extra datasets' pairs; a shared training that an earlier cell of the plan
+      has (the same signature) is not counted again;
     - a cached cell, or a dataset already rendered: nothing.
     """
     data: dict[str, float] = {}
@@ -267,19 +285,24 @@ def estimate_seconds(plan: RunPlan, rates: Rates) -> RunEstimate:
             continue
         train_s = after_s = 0.0
         samples_per_s = None
-        design = rates.designs.get(work.design) if work.design is not None else None
-        shared = work.training is not None and work.training in trained
-        if work.training is not None:
-            trained.add(work.training)
-        if design is not None and work.train_batches and not shared:
-            train_s = (
-                work.train_batches * (design.train_batch_s + STEP_OVERHEAD_S)
-                + work.eval_samples * design.eval_sample_s
-                + design.build_s
-                + work.epochs * design.checkpoint_s
+        for training in work.trainings:
+            if training.shared is not None and training.shared in trained:
+                continue
+            if training.shared is not None:
+                trained.add(training.shared)
+            rate = rates.designs.get(training.design)
+            if rate is None or not training.batches:
+                continue
+            train_s += (
+                training.batches * (rate.train_batch_s + STEP_OVERHEAD_S)
+                + training.eval_samples * rate.eval_sample_s
+                + rate.build_s
+                + training.epochs * rate.checkpoint_s
                 + CELL_OVERHEAD_S
             )
-            samples_per_s = work.design.batch_size / (design.train_batch_s + STEP_OVERHEAD_S)
+            if samples_per_s is None:
+                samples_per_s = training.design.batch_size / (rate.train_batch_s + STEP_OVERHEAD_S)
+        design = rates.designs.get(work.design) if work.design is not None else None
         if design is not None and work.test_samples:
             after_s += (
                 work.test_samples * design.eval_sample_s
@@ -407,28 +430,54 @@ def _regression_work(spec: SuiteSpec, profile: Profile, cell: CellSpec, cached: 
         precision=resolve_precision(params.get("precision", "auto"), "auto"),
         frozen_stem=_frozen_stem(str(cell.encoder), params.get("pretrained", schedule.pretrained)),
     )
+    training = TrainingWork(design, epochs, epochs * math.ceil(n_train / batch), epochs * n_val)
     return CellWork(
         cell=cell.id,
         task=cell.task,
         cached=cached,
         design=design,
-        epochs=epochs,
-        train_batches=epochs * math.ceil(n_train / batch),
-        eval_samples=epochs * n_val,
+        trainings=(training,),
         test_samples=TEST_PASSES * n_test,
     )
+
+
+def _training_work(
+    planned: PlannedTraining, encoder: str, profile: Profile, shared: str | None
+) -> TrainingWork:
+    """A planned training in the probe's units: its epochs (and the schedule's fine-tune
+    epochs) over the profile's training pairs of each set it sees, less the validation split
+    and at most ``max_train_pairs``."""
+    from vsbench.training.precision import resolve_precision
+
+    settings, schedule = planned.settings, profile.training
+    epochs = settings.get("epochs", schedule.epochs) + settings.get(
+        "finetune_epochs", schedule.finetune_epochs
+    )
+    batch = int(settings.get("batch_size", schedule.batch_size))
+    pairs = len(planned.datasets) * profile.pairs["train"]
+    n_val = round(pairs * schedule.val_fraction)
+    n_train = pairs - n_val
+    if settings.get("max_train_pairs") is not None:
+        n_train = min(n_train, int(settings["max_train_pairs"]))
+    design = Design(
+        encoder=encoder,
+        batch_size=batch,
+        precision=resolve_precision(settings.get("precision", "auto"), "auto"),
+        frozen_stem=_frozen_stem(encoder, settings.get("pretrained", schedule.pretrained)),
+    )
+    return TrainingWork(design, epochs, epochs * math.ceil(n_train / batch), epochs * n_val, shared)
 
 
 def _servo_work(
     spec: SuiteSpec, profile: Profile, cell: CellSpec, cached: bool
 ) -> tuple[CellWork, dict[str, Any]]:
-    """A servo cell, coarsely: its fit (the cell's recipe with its ``fit`` laid over it) as one
-    network trained for ``epochs`` (or the profile's) on every training set its method names,
-    at the profile's pair count each (a method that trains several networks, or sets other
-    epochs per network, costs more than this says; the display's scaling by finished cells
-    absorbs part of that); then scenarios × episodes × steps closed-loop steps, each one
-    render (in the training set's randomization, over as many render workers as a servo cell
-    starts) and the policy's batched forwards."""
+    """A servo cell: the trainings of its fit (the cell's recipe with its ``fit`` laid over
+    it), as its method's training plan lists them (``vsbench.plans``; without one, one network
+    on every training set the method names), each at the profile's pair count per set; then
+    scenarios × episodes × steps closed-loop steps, each one render (in the training set's
+    randomization, over as many render workers as a servo cell starts) and the policy's
+    batched forwards. A method's own training (MAML's meta-training, say) is priced as a pose
+    training of its epochs, which it only roughly is; the live ETA corrects the rest."""
     import inspect
 
     from vsbench import plugins, recipes
@@ -437,34 +486,41 @@ def _servo_work(
     from vsbench.suites.datasets import generation_spec
     from vsbench.suites.servo_task import DEFAULT_SCENARIOS, SERVO_SCENE, _params, transfer_plan
     from vsbench.suites.spec import SuiteDataset
-    from vsbench.training.precision import resolve_precision
 
     params = _params(cell, profile.name)
     method = plugins.get("method", params["method"]).obj
     fit, _ = recipes.resolve(method, cell.recipe, params.get("fit"), params.get("options"))
-    schedule = profile.training
     roles = tuple(getattr(method, "datasets", ()))
     encoder = cell.encoder
     if encoder is None and roles:
         default = inspect.signature(method.fit).parameters.get("encoder")
         encoder = default.default if default is not None else None
-    design = None
-    epochs = train_batches = eval_samples = 0
-    if roles and isinstance(encoder, str):
-        epochs = fit.get("epochs", schedule.epochs) + fit.get(
-            "finetune_epochs", schedule.finetune_epochs
+    # The cell's trainings: as the method's plan lists them, or one network on all its
+    # training sets, shared only by cells of the same method, fit settings, data and seed.
+    seed = cell.seed if cell.training_seed is None else cell.training_seed
+    settings = {k: v for k, v in fit.items() if k != "encoder"}
+    make_plan = plugins.training_plan(params["method"])
+    if make_plan is not None:
+        planned = list(make_plan(settings, profile=profile, seed=seed))
+    elif roles:
+        own = {**settings, "method": params["method"]}
+        planned = [PlannedTraining(params["method"], "pose", roles, seed, own)]
+    else:
+        planned = []
+    # Each training set by its spec, as the servo task makes them (``_training_data``).
+    train = spec.datasets[cell.train] if cell.train else None
+    randomization = train.randomization if train is not None else None
+    data = {"lsd": train.model_dump() if train is not None else None}
+    for role, extra in params.get("data", {}).items():
+        extra = {"role": "train", "randomization": randomization, **extra}
+        data[role] = SuiteDataset(**extra).model_dump()
+    trainings: tuple[TrainingWork, ...] = ()
+    if isinstance(encoder, str):
+        signatures = training_signatures(planned, data, encoder)
+        trainings = tuple(
+            _training_work(t, encoder, profile, signatures.get(t.name)) for t in planned
         )
-        batch = int(fit.get("batch_size", schedule.batch_size))
-        pairs = len(roles) * profile.pairs["train"]
-        n_val = round(pairs * schedule.val_fraction)
-        design = Design(
-            encoder=encoder,
-            batch_size=batch,
-            precision=resolve_precision(fit.get("precision", "auto"), "auto"),
-            frozen_stem=_frozen_stem(encoder, fit.get("pretrained", schedule.pretrained)),
-        )
-        train_batches = epochs * math.ceil((pairs - n_val) / batch)
-        eval_samples = epochs * n_val
+    design = trainings[0].design if trainings else None
     extra_pairs, specs = 0, {}
     for extra in params.get("data", {}).values():
         dataset = SuiteDataset(**{"role": "train", **extra})
@@ -485,7 +541,6 @@ def _servo_work(
             ]
     # The servo scene renders one image a step, at the profile's size, randomized as the
     # cell's training set is (as the transfer set is, where the cell has one).
-    train = spec.datasets[cell.train] if cell.train else None
     servo_randomization = train.randomization if train is not None else None
     if plan is not None:
         servo_randomization = params["transfer"].get("randomization") or None
@@ -499,28 +554,16 @@ def _servo_work(
     specs.setdefault(key, servo_spec)
     scenarios = len(params.get("scenarios", DEFAULT_SCENARIOS))
     episodes = int(params.get("episodes", profile.episodes))
-    training = {
-        "method": params["method"],
-        "encoder": encoder,
-        "fit": fit,
-        "train": train.model_dump() if train is not None else None,
-        "data": params.get("data", {}),
-        # Each seed of a row trains its own networks.
-        "seed": cell.seed if cell.training_seed is None else cell.training_seed,
-    }
     work = CellWork(
         cell=cell.id,
         task=cell.task,
         cached=cached,
         design=design,
-        epochs=epochs,
-        train_batches=train_batches,
-        eval_samples=eval_samples,
+        trainings=trainings,
         servo_steps=scenarios * episodes * profile.steps,
         render_key=key,
         render_pairs=extra_pairs,
         render_workers=min(default_workers(), episodes),
-        training=json.dumps(training, sort_keys=True, default=str) if design else None,
     )
     return work, specs
 

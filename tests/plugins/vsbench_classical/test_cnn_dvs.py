@@ -14,7 +14,7 @@ from vsbench.api import MODE_LSD, MODE_SSD, Observation, UsageError, get_profile
 from vsbench.data.generate import generate_dataset, make_spec
 from vsbench.servo.control import ServoSettings
 from vsbench.servo.runner import run_episodes
-from vsbench.training.shared import networks_dir
+from vsbench.training.shared import networks_dir, recording
 
 SIZE = 32
 FAST = {"epochs": 1, "finetune_epochs": 0, "batch_size": 8, "pretrained": False}
@@ -30,7 +30,9 @@ def fitted(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         out = {}
         for method in ("cnn_dvs", "lsd_only"):
             fit = plugins.get("method", method).obj().fit
-            out[method] = fit({"lsd": lsd}, root / method, profile=smoke, seed=0, **FAST)
+            with recording() as used:
+                out[method] = fit({"lsd": lsd}, root / method, profile=smoke, seed=0, **FAST)
+            out[f"{method} used"] = used
         out["networks"] = networks_dir()
         yield out
 
@@ -45,6 +47,19 @@ def test_the_far_expert_is_lsd_only_s_network(fitted: dict[str, Path]) -> None:
     assert len(list(fitted["networks"].iterdir())) == 1
     a, b = (load_weights_file(run / "best.safetensors") for run in (ours, theirs))
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_its_training_plan_is_lsd_only_s(fitted: dict[str, Any]) -> None:
+    """What the run's estimate prices: one training, lsd_only's, as the fits used."""
+    from vsbench.plans import training_signatures
+
+    def planned(method: str) -> dict[str, str]:
+        plan = plugins.training_plan(method)(dict(FAST), profile=get_profile("smoke"), seed=0)
+        return training_signatures(plan, {"lsd": "L"}, "ours_resnet18")
+
+    assert planned("cnn_dvs") == planned("lsd_only") and len(planned("cnn_dvs")) == 1
+    assert fitted["cnn_dvs used"] == fitted["lsd_only used"] and len(fitted["cnn_dvs used"]) == 1
+    assert plugins.training_plan("dvs")({}, profile=get_profile("smoke"), seed=0) == []
 
 
 def observation(references: np.ndarray, photometric: list[float], scene: Any) -> Observation:

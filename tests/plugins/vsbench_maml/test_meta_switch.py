@@ -310,26 +310,35 @@ def test_warm_start_reuses_lsd_onlys_regressor_and_starts_from_it(
     keeps nothing but the meta network in its artifact."""
     from safetensors.torch import load_file
 
-    from vsbench import recipes
+    from vsbench import plugins, recipes
     from vsbench.api import vsbench_home
+    from vsbench.plans import training_signatures
+    from vsbench.training.shared import recording
 
     profile = get_profile("smoke")
     lsd_fit, _ = recipes.resolve(type(_method("lsd_only")), "vsbench", {"epochs": 1})
-    lsd_only = _method("lsd_only").fit(
-        data, tmp_path / "lsd_only", encoder=ENCODER, profile=profile, seed=0, **lsd_fit
-    )
+    with recording() as lsd_used:
+        lsd_only = _method("lsd_only").fit(
+            data, tmp_path / "lsd_only", encoder=ENCODER, profile=profile, seed=0, **lsd_fit
+        )
     networks = sorted((vsbench_home() / "networks").iterdir())
-    artifact = _fit(
-        data,
-        tmp_path / "meta",
-        "vsbench",
-        warm_start_epochs=1,
-        head_epochs=0,
-        alpha=1e-12,
-        lr=1e-12,
-        weight_decay=0.0,
-    )
+    settings = {"warm_start_epochs": 1, "head_epochs": 0, "alpha": 1e-12, "lr": 1e-12}
+    with recording() as meta_used:
+        artifact = _fit(data, tmp_path / "meta", "vsbench", weight_decay=0.0, **settings)
     assert sorted((vsbench_home() / "networks").iterdir()) == networks
+    assert meta_used == lsd_used
+    # The run's estimate prices the plans: the warm start is lsd_only's training, shared.
+    meta_fit, _ = recipes.resolve(
+        type(_method("meta_switch")), "vsbench", {**TINY, **settings, "weight_decay": 0.0}
+    )
+
+    def planned(method: str, fit: dict) -> dict[str, str]:
+        plan = plugins.training_plan(method)(fit, profile=profile, seed=0)
+        return training_signatures(plan, {"lsd": "L", "ssd": "S"}, ENCODER)
+
+    assert list(planned("meta_switch", meta_fit).values()) == list(
+        planned("lsd_only", lsd_fit).values()
+    )
     assert sorted(p.name for p in artifact.iterdir()) == ["meta", "method.json"]
 
     source = load_file(str(lsd_only / "lsd" / "best.safetensors"))

@@ -35,16 +35,49 @@ def _method(name: str):  # noqa: ANN202
 
 
 @pytest.fixture(scope="module")
-def artifacts(
+def fits(
     data: dict[str, Path], tmp_path_factory: pytest.TempPathFactory
-) -> Iterator[dict[str, Path]]:
+) -> Iterator[dict[str, tuple[Path, list[str]]]]:
+    """Each method fitted: its artifact, and the keys of the shared trainings its fit used."""
+    from vsbench.training.shared import recording
+
     root = tmp_path_factory.mktemp("artifacts")
-    yield {
-        name: _method(name).fit(
-            data, root / name, encoder=ENCODER, profile=get_profile("smoke"), seed=0, **FAST
-        )
-        for name in NETWORKS
-    }
+    fitted = {}
+    for name in NETWORKS:
+        with recording() as used:
+            artifact = _method(name).fit(
+                data, root / name, encoder=ENCODER, profile=get_profile("smoke"), seed=0, **FAST
+            )
+        fitted[name] = (artifact, list(used))
+    yield fitted
+
+
+@pytest.fixture(scope="module")
+def artifacts(fits: dict[str, tuple[Path, list[str]]]) -> dict[str, Path]:
+    return {name: artifact for name, (artifact, _) in fits.items()}
+
+
+def test_each_training_plan_lists_the_shared_trainings_its_fit_uses(
+    fits: dict[str, tuple[Path, list[str]]],
+) -> None:
+    """The run's estimate prices the plans: each must name the networks its ``fit`` trains,
+    one planned training per shared training used, the same between two methods exactly where
+    the fits shared one."""
+    from vsbench import plugins
+    from vsbench.plans import training_signatures
+
+    planned = {}
+    for name in NETWORKS:
+        plan = plugins.training_plan(name)(dict(FAST), profile=get_profile("smoke"), seed=0)
+        planned[name] = set(training_signatures(plan, {"lsd": "L", "ssd": "S"}, ENCODER).values())
+        used = fits[name][1]
+        assert len(planned[name]) == len(set(used)) == len(used), name
+    for a in NETWORKS:
+        for b in NETWORKS:
+            shared = set(fits[a][1]) & set(fits[b][1])
+            assert len(planned[a] & planned[b]) == len(shared), (a, b)
+    # What the check above rests on: the fits do share (the LSD regressor of three methods).
+    assert len(set(fits["lsd_only"][1]) & set(fits["cnn_switch"][1])) == 1
 
 
 def test_registered_and_plugin_import_is_light() -> None:
