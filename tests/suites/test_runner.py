@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import time
+import types
 from collections.abc import Callable
 from pathlib import Path
 
@@ -283,3 +284,43 @@ def test_leaderboard_publish_from_a_real_run(env, tmp_path):
         "leaderboard", "publish", "published", "--profile", "smoke", "--formats", "md,docx", env=env
     )
     assert formats.returncode == 2 and "unknown format 'docx'" in formats.stderr
+
+
+def _prepared_servo(method: str, fit: dict | None = None):  # noqa: ANN202
+    from vsbench.profiles import get_profile
+    from vsbench.suites.runner import PreparedCell
+    from vsbench.suites.spec import CellSpec
+
+    params = {"method": method, **({"fit": fit} if fit else {})}
+    cell = CellSpec(id="row", task="servo", train="lsd", params=params)
+    return PreparedCell("suite", 1, get_profile("smoke"), cell, "key", Path("."), {}, {})
+
+
+def test_a_fit_that_used_other_shared_trainings_than_its_plan_is_named(capsys, add_plugin):
+    from vsbench import hookimpl, notices
+    from vsbench.suites.runner import _check_plan
+
+    notices.forget()
+    # lsd_only's plan lists one shared training: its LSD regressor.
+    _check_plan(_prepared_servo("lsd_only"), ["a", "a"])
+    assert capsys.readouterr().err == ""
+    _check_plan(_prepared_servo("lsd_only"), ["a", "b"])
+    assert capsys.readouterr().err.splitlines() == [
+        "vsbench: cell row: the training plan of method lsd_only lists 1 shared training, its "
+        "fit used 2: the run's estimate counted the plan (see docs/plugins.md, A training plan "
+        "for the estimate)"
+    ]
+
+    # A plugin's plan that raises is named; the finished cell stands.
+    def broken(settings, *, profile, seed):
+        raise KeyError("epochs")
+
+    @hookimpl
+    def register_training_plans(register):
+        register("oracle", broken)
+
+    add_plugin(types.SimpleNamespace(register_training_plans=register_training_plans), "broken")
+    _check_plan(_prepared_servo("oracle"), [])
+    assert capsys.readouterr().err.strip() == (
+        "vsbench: cell row: the training plan of method oracle raised KeyError('epochs')"
+    )

@@ -468,6 +468,31 @@ def _training_work(
     return TrainingWork(design, epochs, epochs * math.ceil(n_train / batch), epochs * n_val, shared)
 
 
+def _fit_settings(cell: CellSpec, profile: Profile) -> dict[str, Any]:
+    """What a servo cell's fit receives besides ``profile``, ``encoder`` and ``seed``: its
+    recipe with its ``fit`` laid over it (as ``run_servo`` passes them)."""
+    from vsbench import plugins, recipes
+    from vsbench.suites.servo_task import _params
+
+    params = _params(cell, profile.name)
+    method = plugins.get("method", params["method"]).obj
+    fit, _ = recipes.resolve(method, cell.recipe, params.get("fit"), params.get("options"))
+    return {k: v for k, v in fit.items() if k != "encoder"}
+
+
+def planned_trainings(cell: CellSpec, profile: Profile) -> list[PlannedTraining] | None:
+    """The trainings a servo cell's fit does, as its method's training plan lists them
+    (``vsbench.plans``); None where the method registered no plan."""
+    from vsbench import plugins
+    from vsbench.suites.servo_task import _params
+
+    make_plan = plugins.training_plan(_params(cell, profile.name)["method"])
+    if make_plan is None:
+        return None
+    seed = cell.seed if cell.training_seed is None else cell.training_seed
+    return list(make_plan(_fit_settings(cell, profile), profile=profile, seed=seed))
+
+
 def _servo_work(
     spec: SuiteSpec, profile: Profile, cell: CellSpec, cached: bool
 ) -> tuple[CellWork, dict[str, Any]]:
@@ -480,7 +505,7 @@ def _servo_work(
     training of its epochs, which it only roughly is; the live ETA corrects the rest."""
     import inspect
 
-    from vsbench import plugins, recipes
+    from vsbench import plugins
     from vsbench.data.generate import make_spec
     from vsbench.servo.render_pool import default_workers
     from vsbench.suites.datasets import generation_spec
@@ -489,7 +514,6 @@ def _servo_work(
 
     params = _params(cell, profile.name)
     method = plugins.get("method", params["method"]).obj
-    fit, _ = recipes.resolve(method, cell.recipe, params.get("fit"), params.get("options"))
     roles = tuple(getattr(method, "datasets", ()))
     encoder = cell.encoder
     if encoder is None and roles:
@@ -497,16 +521,11 @@ def _servo_work(
         encoder = default.default if default is not None else None
     # The cell's trainings: as the method's plan lists them, or one network on all its
     # training sets, shared only by cells of the same method, fit settings, data and seed.
-    seed = cell.seed if cell.training_seed is None else cell.training_seed
-    settings = {k: v for k, v in fit.items() if k != "encoder"}
-    make_plan = plugins.training_plan(params["method"])
-    if make_plan is not None:
-        planned = list(make_plan(settings, profile=profile, seed=seed))
-    elif roles:
-        own = {**settings, "method": params["method"]}
-        planned = [PlannedTraining(params["method"], "pose", roles, seed, own)]
-    else:
-        planned = []
+    planned = planned_trainings(cell, profile)
+    if planned is None:
+        seed = cell.seed if cell.training_seed is None else cell.training_seed
+        own = {**_fit_settings(cell, profile), "method": params["method"]}
+        planned = [PlannedTraining(params["method"], "pose", roles, seed, own)] if roles else []
     # Each training set by its spec, as the servo task makes them (``_training_data``).
     train = spec.datasets[cell.train] if cell.train else None
     randomization = train.randomization if train is not None else None

@@ -219,6 +219,8 @@ def execute_cell(prepared: PreparedCell, report: Report) -> CellResult:
             # reference cycles, which Python's collector may leave for many cells (VGG16's
             # cost ~2.5 GB each): free them before the next cell.
             gc.collect()
+    if status == "ok":
+        _check_plan(prepared, networks)
     return CellResult(
         **base,
         status=status,
@@ -231,6 +233,31 @@ def execute_cell(prepared: PreparedCell, report: Report) -> CellResult:
         networks=list(dict.fromkeys(networks)),
         finished_at=provenance.now(),
     )
+
+
+def _check_plan(prepared: PreparedCell, networks: list[str]) -> None:
+    """Say so, in one line, where a servo cell's fit used other shared trainings than its
+    method's training plan lists: the run's estimate priced the plan, not what ran."""
+    from vsbench.notices import notice
+    from vsbench.suites.estimate import planned_trainings
+
+    if prepared.cell.task != "servo":
+        return
+    method = prepared.cell.params.get("method")
+    try:
+        planned = planned_trainings(prepared.cell, prepared.profile)
+    except Exception as exc:  # a plugin's plan that fails must not fail a finished cell
+        notice(f"cell {prepared.label}: the training plan of method {method} raised {exc!r}")
+        return
+    if planned is None:
+        return
+    listed, used = sum(t.shared for t in planned), len(set(networks))
+    if listed != used:
+        notice(
+            f"cell {prepared.label}: the training plan of method {method} lists {listed} shared "
+            f"training{'s' * (listed != 1)}, its fit used {used}: the run's estimate counted the "
+            "plan (see docs/plugins.md, A training plan for the estimate)"
+        )
 
 
 # How an interrupt's message names a cell's stage: "while cell ours_resnet18 was training".
