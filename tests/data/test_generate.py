@@ -172,7 +172,10 @@ def test_out_holding_a_different_dataset_is_left_alone(
         ({"n": 0}, "n must be a positive integer, got 0"),
         ({"size": -3}, "size must be a positive integer, got -3"),
         ({"size": 32.5}, "size must be a positive integer, got 32.5"),
-        ({"scene": "tabletops"}, "unknown scene 'tabletops'; did you mean tabletop?"),
+        (
+            {"scene": "tabletops"},
+            "unknown scene 'tabletops'; did you mean tabletop, tabletop_perturbed?",
+        ),
         ({"preset": "big"}, "unknown offset preset 'big'"),
         ({"randomization": "no_colour"}, "unknown randomization factor 'no_colour'"),
         ({"ranges": {"tx": (0.1, -0.1)}}, "min 0.1 is above max -0.1"),
