@@ -126,6 +126,26 @@ def test_the_document_reports_a_table_wider_than_its_column(tmp_path):
 
 @needs_pdflatex
 @pytest.mark.parametrize("columns", ["paper", "all"])
+def test_a_table_of_intervals_is_set_smaller_and_still_fits(columns, tmp_path):
+    """Value ± spread over its interval in every metric of servo_recipe's board: at
+    \\footnotesize it overflowed a column by 15 pt; the estimate picks \\scriptsize."""
+    board = synthetic_board("servo_recipe")
+    plain = to_latex(board, columns)
+    for row in board.rows:
+        for key, value in row.values.items():
+            if value is not None:
+                bounds = {"ci_low": 0.9 * value.value, "ci_high": 1.1 * value.value}
+                row.values[key] = value.model_copy(update=bounds)
+    tex = to_latex(board, columns)
+    assert "\\footnotesize" in plain and "\\scriptsize" not in plain
+    assert "\\begin{tabular}[t]{@{}r@{}}" in tex
+    # Across the page (table*) the same cells still fit in \\footnotesize.
+    assert ("\\scriptsize" in tex) == (columns == "paper")
+    assert_fits(pdflatex(tex, tmp_path))
+
+
+@needs_pdflatex
+@pytest.mark.parametrize("columns", ["paper", "all"])
 @pytest.mark.parametrize("name", SUITES)
 def test_every_suite_table_compiles_and_fits(name, columns, tmp_path):
     tex = to_latex(synthetic_board(name), columns)

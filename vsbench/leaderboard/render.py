@@ -354,11 +354,37 @@ def _latex_cell(board: Leaderboard, row: Row, key: str) -> str:
     if board.latex_spread and measured.interval is not None:
         low, high = (_latex_number(board.number(key, bound)) for bound in measured.interval)
         # Braced, so that no bracket can be read as the optional argument of a command.
-        text += f" {{[}}{low}, {high}{{]}}"
+        interval = f"{{[}}{low}, {high}{{]}}"
+        if measured.spread is None:
+            return f"{text} {interval}"
+        # Below value ± spread, as the terminal's table puts it: all three on one line are too
+        # wide for a column of a two-column paper once a board has a few such metrics.
+        return rf"\begin{{tabular}}[t]{{@{{}}r@{{}}}}{text}\\{interval}\end{{tabular}}"
     return text
 
 
 WIDE_TABLE = 12
+# About how many characters of table text (cell text, plus 1.5 a column for the spacing) fit
+# across a column of a two-column paper, and across the page, in \footnotesize; a table
+# estimated wider is set in \scriptsize. Measured: servo_recipe's board (57 characters in 5
+# columns) ran 15 pt over the column in \footnotesize.
+COLUMN_CHARS = 58
+PAGE_CHARS = 120
+
+
+def _visible_chars(cell: str) -> int:
+    """How many characters a LaTeX cell of ours prints on its widest line."""
+    text = cell.replace(r"$\pm$", "±").replace("$-$", "-").replace("\\_", "_")
+    text = text.replace("{[}", "[").replace("{]}", "]").replace(r"\end{tabular}", "")
+    text = re.sub(r"\\begin\{tabular\}\[t\]\{@\{\}r@\{\}\}", "", text)
+    text = re.sub(r"\\textbf\{(.*)\}", r"\1", text)
+    return max(len(line.strip()) for line in text.split("\\\\"))
+
+
+def _estimated_chars(rows: list[list[str]]) -> float:
+    columns = max(len(row) for row in rows)
+    widest = [max(_visible_chars(row[i]) for row in rows if i < len(row)) for i in range(columns)]
+    return sum(widest) + 1.5 * columns
 
 
 def to_latex(board: Leaderboard, columns: str = "paper") -> str:
@@ -370,6 +396,16 @@ def to_latex(board: Leaderboard, columns: str = "paper") -> str:
     lead = [name.capitalize() for name in lead_columns(board)]
     environment = "table*" if columns == "all" else "table"
     wide = len(keys) > WIDE_TABLE
+    body = []
+    for row in board.rows:
+        cells = [_latex_cell(board, row, key) for key in keys]
+        name = latex_text(row.cell, "cell id")
+        if board.ranked and board.in_best_group(row):
+            name = rf"\textbf{{{name}}}"
+        leading = [latex_text(text, "group") for text in lead_texts(board, row)]
+        body.append([name, *leading, *cells])
+    budget = PAGE_CHARS if columns == "all" else COLUMN_CHARS
+    small = wide or (bool(body) and _estimated_chars(body) > budget)
     name = latex_text(board.name, "leaderboard name")
     paper_rows = [r for r in board.rows if any(r.paper.get(key) is not None for key in keys)]
     caption = f"{name}, measured with vsbench (profile {latex_text(board.profile, 'profile')})."
@@ -386,8 +422,8 @@ def to_latex(board: Leaderboard, columns: str = "paper") -> str:
         rf"\caption{{{caption}}}",
         rf"\label{{tab:{board.name}}}",
         # More than WIDE_TABLE columns fit across a page only in the smaller type, with
-        # their labels a word a line.
-        r"\scriptsize" if wide else r"\footnotesize",
+        # their labels a word a line; fewer but longer cells in the smaller type alone.
+        r"\scriptsize" if small else r"\footnotesize",
         r"\setlength{\tabcolsep}{3pt}",
         rf"\begin{{tabular}}{{l{'c' * len(lead)}{'r' * len(keys)}}}",
         r"\toprule",
@@ -397,13 +433,7 @@ def to_latex(board: Leaderboard, columns: str = "paper") -> str:
         + r" \\",
         r"\midrule",
     ]
-    for row in board.rows:
-        cells = [_latex_cell(board, row, key) for key in keys]
-        name = latex_text(row.cell, "cell id")
-        if board.ranked and board.in_best_group(row):
-            name = rf"\textbf{{{name}}}"
-        leading = [latex_text(text, "group") for text in lead_texts(board, row)]
-        lines.append(" & ".join([name, *leading, *cells]) + r" \\")
+    lines += [" & ".join(cells) + r" \\" for cells in body]
     if paper_rows:
         width = len(keys) + len(lead) + 1
         lines += [r"\midrule", rf"\multicolumn{{{width}}}{{l}}{{\emph{{Paper}}}} \\"]
