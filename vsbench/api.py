@@ -51,7 +51,7 @@ from vsbench.models.head import Head
 from vsbench.network_policy import Network, NetworkPolicy, fast_precision, load_networks
 from vsbench.notices import notice
 from vsbench.offsets import offset_pose
-from vsbench.plans import PlannedTraining, plan_switch_networks
+from vsbench.plans import PlannedTraining, defaults_of, plan_lsd_regressor, plan_switch_networks
 from vsbench.profiles import Profile, TrainingSchedule, get_profile
 from vsbench.recipes import Recipe
 from vsbench.scenes import Motion, Randomization, Scene
@@ -181,6 +181,7 @@ __all__ = [
     "atomic_write",
     "content_key",
     "datasets_dir",
+    "defaults_of",
     "fast_precision",
     "find_cached_file",
     "get_profile",
@@ -191,6 +192,7 @@ __all__ = [
     "locked",
     "notice",
     "offset_pose",
+    "plan_lsd_regressor",
     "plan_switch_networks",
     "vsbench_home",
     "weights_bytes",

@@ -85,6 +85,29 @@ def training_signatures(
     return {t.name: signature(t) for t in trainings if t.shared}
 
 
+def defaults_of(function: Callable[..., Any]) -> dict[str, Any]:
+    """The default of each parameter of ``function`` that has one: what a plan takes where
+    ``settings`` leave a setting out, read from the ``fit`` (or training function) it mirrors
+    rather than copied into the plan."""
+    import inspect
+
+    return {
+        name: parameter.default
+        for name, parameter in inspect.signature(function).parameters.items()
+        if parameter.default is not inspect.Parameter.empty
+    }
+
+
+def plan_lsd_regressor(
+    settings: Mapping[str, Any], *, profile: Any = None, seed: int
+) -> list[PlannedTraining]:
+    """The plan of a fit that trains one LSD regressor, ``lsd``, as lsd_only does:
+    ``shared_pose_training`` on the LSD set with the ``vsbench`` recipe under ``settings``."""
+    from vsbench.training.pose_recipes import with_recipe
+
+    return [PlannedTraining("lsd", "pose", ("lsd",), seed, with_recipe(dict(settings)))]
+
+
 def plan_switch_networks(
     settings: Mapping[str, Any], *, profile: Any = None, seed: int, classifier: bool = False
 ) -> list[PlannedTraining]:
@@ -93,20 +116,26 @@ def plan_switch_networks(
     unless ``ssd_from_lsd`` is false) and, with ``classifier``, ``classifier`` on LSD + SSD
     (seed + 2). A method whose ``fit`` is that call registers this as its plan (with
     ``functools.partial`` for ``classifier=True``)."""
-    from vsbench.training.pose_recipes import with_recipe, without_none
+    from vsbench.training.pose_recipes import train_switch_networks, without_none
 
     settings = dict(settings)
-    ssd_from_lsd = settings.pop("ssd_from_lsd", True)
-    ssd_epochs = settings.pop("ssd_epochs", None)
-    classifier_weight = settings.pop("classifier_weight", 1.0)
-    classifier_epochs = settings.pop("classifier_epochs", None)
-    classifier_pairs = settings.pop("classifier_pairs", None)
-    settings = with_recipe(settings)
+    defaults = defaults_of(train_switch_networks)
+    ssd_from_lsd, ssd_epochs, classifier_weight, classifier_epochs, classifier_pairs = (
+        settings.pop(name, defaults[name])
+        for name in (
+            "ssd_from_lsd",
+            "ssd_epochs",
+            "classifier_weight",
+            "classifier_epochs",
+            "classifier_pairs",
+        )
+    )
+    planned = plan_lsd_regressor(settings, seed=seed)
+    settings = dict(planned[0].settings)
     ssd = without_none({**settings, "epochs": ssd_epochs or settings.get("epochs")})
-    planned = [
-        PlannedTraining("lsd", "pose", ("lsd",), seed, settings),
-        PlannedTraining("ssd", "pose", ("ssd",), seed + 1, ssd, "lsd" if ssd_from_lsd else None),
-    ]
+    planned.append(
+        PlannedTraining("ssd", "pose", ("ssd",), seed + 1, ssd, "lsd" if ssd_from_lsd else None)
+    )
     if classifier:
         alone = without_none(
             {

@@ -18,10 +18,14 @@ def register_methods(register: Register) -> None:
         register(method.name, method)
 
 
+def _trains_nothing(settings: object, *, profile: object, seed: int) -> list:
+    return []
+
+
 @hookimpl
 def register_training_plans(register: Register) -> None:
-    from vsbench_classical.plans import cnn_dvs, trains_nothing
+    from vsbench.api import plan_lsd_regressor
 
-    register("cnn_dvs", cnn_dvs)
-    register("dvs", trains_nothing)
-    register("pbvs_features", trains_nothing)
+    register("cnn_dvs", plan_lsd_regressor)  # its far expert is lsd_only's LSD regressor
+    register("dvs", _trains_nothing)
+    register("pbvs_features", _trains_nothing)

@@ -7,37 +7,25 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from vsbench.api import PlannedTraining, Profile
-
-# The fit's own settings, which are not fields of the training schedule.
-META_SETTINGS = (
-    "meta_steps",
-    "alpha",
-    "inner_steps",
-    "first_order",
-    "initial_s",
-    "head_epochs",
-    "head_lr",
-    "swap_fraction",
-    "zero_fraction",
-    "max_train_pairs",
-    "precision",
-    "warm_start_epochs",
-)
+from vsbench.api import PlannedTraining, Profile, defaults_of
 
 
 def meta_switch(
     settings: Mapping[str, Any], *, profile: Profile, seed: int
 ) -> list[PlannedTraining]:
+    from vsbench_maml.method import MetaSwitch
+
     settings = dict(settings)
-    schedule = {k: v for k, v in settings.items() if k not in META_SETTINGS}
+    # fit's own settings, with their defaults; the rest are fields of the training schedule.
+    own = {k: v for k, v in defaults_of(MetaSwitch.fit).items() if k not in ("encoder", "seed")}
+    chosen = {**own, **{k: v for k, v in settings.items() if k in own}}
     planned = []
-    warm = settings.get("warm_start_epochs")
+    warm = chosen["warm_start_epochs"]
     if warm:
         regressor = {
-            "loss": schedule.get("loss", profile.training.loss),
-            "swap_fraction": settings.get("swap_fraction", 0.4),
-            "zero_fraction": settings.get("zero_fraction", 0.1),
+            "loss": settings.get("loss", profile.training.loss),
+            "swap_fraction": chosen["swap_fraction"],
+            "zero_fraction": chosen["zero_fraction"],
             "epochs": warm,
         }
         planned.append(PlannedTraining("warm_start", "pose", ("lsd",), seed, regressor))

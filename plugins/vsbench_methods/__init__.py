@@ -15,7 +15,13 @@ def register_methods(register: Register) -> None:
 
 @hookimpl
 def register_training_plans(register: Register) -> None:
-    from vsbench_methods import plans
+    from functools import partial
 
-    for name in ("lsd_only", "comb", "vanilla_switch", "cnn_switch", "implicit_switch"):
-        register(name, getattr(plans, name))
+    from vsbench.api import plan_lsd_regressor, plan_switch_networks
+    from vsbench_methods.plans import comb, implicit_switch
+
+    register("lsd_only", plan_lsd_regressor)
+    register("comb", comb)
+    register("vanilla_switch", plan_switch_networks)
+    register("cnn_switch", partial(plan_switch_networks, classifier=True))
+    register("implicit_switch", implicit_switch)

@@ -489,8 +489,7 @@ def planned_trainings(cell: CellSpec, profile: Profile) -> list[PlannedTraining]
     make_plan = plugins.training_plan(_params(cell, profile.name)["method"])
     if make_plan is None:
         return None
-    seed = cell.seed if cell.training_seed is None else cell.training_seed
-    return list(make_plan(_fit_settings(cell, profile), profile=profile, seed=seed))
+    return list(make_plan(_fit_settings(cell, profile), profile=profile, seed=cell.fit_seed))
 
 
 def _servo_work(
@@ -523,9 +522,9 @@ def _servo_work(
     # training sets, shared only by cells of the same method, fit settings, data and seed.
     planned = planned_trainings(cell, profile)
     if planned is None:
-        seed = cell.seed if cell.training_seed is None else cell.training_seed
         own = {**_fit_settings(cell, profile), "method": params["method"]}
-        planned = [PlannedTraining(params["method"], "pose", roles, seed, own)] if roles else []
+        planned = [PlannedTraining(params["method"], "pose", roles, cell.fit_seed, own)]
+        planned = planned if roles else []
     # Each training set by its spec, as the servo task makes them (``_training_data``).
     train = spec.datasets[cell.train] if cell.train else None
     randomization = train.randomization if train is not None else None

@@ -67,6 +67,11 @@ class CellSpec(Strict):
     # Per profile, params laid over ``params``: a cost the profile cannot afford for this cell.
     profile_params: dict[str, dict[str, Any]] = Field(default_factory=dict)
 
+    @property
+    def fit_seed(self) -> int:
+        """The seed its training runs with: ``training_seed`` where set, else ``seed``."""
+        return self.seed if self.training_seed is None else self.training_seed
+
     def params_for(self, profile: str) -> dict[str, Any]:
         """The cell's params under ``profile``."""
         return {**self.params, **self.profile_params.get(profile, {})}
@@ -248,8 +253,7 @@ class SuiteSpec(Strict):
                 if index == 0:
                     runs.append(SeedRun(cell.id, 0, cell))
                     continue
-                base = cell.seed if cell.training_seed is None else cell.training_seed
-                retrained = cell.model_copy(update={"training_seed": base + index})
+                retrained = cell.model_copy(update={"training_seed": cell.fit_seed + index})
                 runs.append(SeedRun(cell.id, index, retrained))
         return runs
 
