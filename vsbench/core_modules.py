@@ -122,6 +122,7 @@ ORCHESTRATING: frozenset[str] = frozenset(
         "vsbench.suites.runner",
         "vsbench.suites.spec",
         "vsbench.suites.tasks",
+        "vsbench.suites.work",
         "vsbench.training.progress",
         "vsbench.training.results",
     }

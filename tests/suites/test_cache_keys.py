@@ -319,8 +319,8 @@ def edited_core(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Callable[[st
 def suite_keys(name: str) -> dict[str, str]:
     from vsbench.profiles import get_profile
     from vsbench.suites import keys
-    from vsbench.suites.runner import cell_identities
     from vsbench.suites.spec import load_spec
+    from vsbench.suites.work import cell_identities
 
     spec = load_spec(SUITES / f"{name}.yaml")
     identities = cell_identities(spec, get_profile("quick"))

@@ -11,8 +11,8 @@ import pytest
 
 from vsbench.profiles import get_profile
 from vsbench.suites import keys
-from vsbench.suites.runner import cell_identities
 from vsbench.suites.spec import SuiteSpec, load_spec
+from vsbench.suites.work import cell_identities
 
 SUITES = Path(__file__).parents[2] / "suites"
 DATA = {"train": "a" * 20, "val": "b" * 20, "test": "c" * 20}

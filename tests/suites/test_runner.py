@@ -70,8 +70,21 @@ def vsbench(*args: str, env: dict[str, str]) -> subprocess.CompletedProcess:
     )
 
 
+def planned(suite: Path, seeds: int | None = None) -> tuple[list[str], list[str], int]:
+    """What the estimate prices for a run of ``suite`` now: (the runs it counts as cached, the
+    runs still to execute, the pairs still to render)."""
+    from vsbench.profiles import get_profile
+    from vsbench.suites.estimate import plan_run
+    from vsbench.suites.spec import load_spec
+
+    plan = plan_run(load_spec(suite), get_profile("smoke"), seeds)
+    cached = [c.cell for c in plan.cells if c.cached]
+    return cached, [c.cell for c in plan.cells if not c.cached], sum(d.pairs for d in plan.data)
+
+
 def test_suite_runs_then_reuses_every_cell(env, tmp_path):
     suite = write_suite(tmp_path, TINY)
+    cached, to_run, _ = planned(suite)
     gc.disable()  # only what the runner collects itself is collected
     try:
         first = run_suite(str(suite), "smoke")
@@ -82,6 +95,10 @@ def test_suite_runs_then_reuses_every_cell(env, tmp_path):
     assert [r.cell for r in first.results] == ["constant", "ours_resnet18"]
     assert all(r.status == "ok" for r in first.results)
     assert first.reused == []
+    # The runner executed the very runs the estimate priced, and now the estimate counts
+    # every one as cached and nothing left to render.
+    assert (cached, to_run) == ([], ["constant", "ours_resnet18"])
+    assert planned(suite) == (["constant", "ours_resnet18"], [], 0)
     constant, trained = first.results
     # The constant cell scores the training set's mean label on the test set: RL by hand,
     # (MSE(t) + 0.2·MSE(θu)) / 1.2 over every test pair and component.

@@ -59,7 +59,7 @@ def test_seed_runs_put_every_rows_first_seed_first_and_retrain_the_others(
 
 
 def test_seed_zero_keeps_its_key_whatever_the_count(tmp_path: Path) -> None:
-    from vsbench.suites.runner import cell_identities
+    from vsbench.suites.work import cell_identities
 
     quick = get_profile("quick")
     one = load_spec(write_suite(tmp_path, seeds=1))
@@ -80,6 +80,7 @@ def test_every_seed_is_its_own_cached_cell_on_the_same_episodes(
     home: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     from vsbench.suites.cache_store import CURRENT, cell_entries
+    from vsbench.suites.estimate import plan_run
     from vsbench.suites.runner import run_suite
 
     suite = write_suite(tmp_path)
@@ -112,6 +113,14 @@ def test_every_seed_is_its_own_cached_cell_on_the_same_episodes(
     }
     # One seed reuses seed 0; three run the third only.
     assert run_suite(str(suite), "smoke", estimate=False, seeds=1).reused == ["oracle", "once"]
+    # The estimate of three seeds prices the third alone, as the run then does.
+    plan = plan_run(load_spec(suite), get_profile("smoke"), seeds=3)
+    assert [(w.cell, w.cached) for w in plan.cells] == [
+        ("oracle", True),
+        ("once", True),
+        ("oracle.seed1", True),
+        ("oracle.seed2", False),
+    ]
     capsys.readouterr()
     assert (
         main(["suite", "run", str(suite), "--profile", "smoke", "--seeds", "3", "--no-estimate"])

@@ -176,7 +176,7 @@ class _SuiteLookup:
         """Run label -> current identity (``SeedRun.label``; every row's first ``seeds``
         trainings, or fewer where a row sets its own count), or why none can be computed."""
         from vsbench.profiles import PROFILES
-        from vsbench.suites.runner import cell_identities
+        from vsbench.suites.work import cell_identities
 
         if (suite, profile, seeds) not in self.identities:
             try:

@@ -2,7 +2,8 @@
 
 Three steps, each its own function:
 
-1. ``plan_run``: what the run will do, in units that can be timed: per cell the training
+1. ``plan_run``: the runner's work items (``vsbench.suites.work``: the datasets it prepares,
+   the runs it executes, with their cache keys) in units that can be timed: per run the training
    batches, the forward-only samples (validation passes and the test set) and the servo
    steps; per dataset the pairs still to render. Cells whose result is already cached cost
    nothing, and so do datasets already rendered.
@@ -34,7 +35,8 @@ from vsbench.plans import PlannedTraining, training_signatures
 
 if TYPE_CHECKING:
     from vsbench.profiles import Profile
-    from vsbench.suites.spec import CellSpec, SuiteDataset, SuiteSpec
+    from vsbench.suites.spec import CellSpec, SuiteSpec
+    from vsbench.suites.work import RunWork
 
 # Per training batch, beyond the probe's step: Lightning's loop, its logging and callbacks, and
 # loading the batch (measured: ~10 ms of loop and ~3 ms of loading at 64², batch 32).
@@ -352,42 +354,33 @@ def _pairs_left(spec: Any) -> tuple[int, int]:
     return pairs, len(left)
 
 
-def _existing_hash(dataset: SuiteDataset, profile: Profile) -> str | None:
+def _existing_hash(generation: Any) -> str | None:
     """The data hash of a dataset already complete in the cache (as ``datasets.ensure`` gives
     it), or None where it is not rendered yet."""
     from vsbench.data import format as fmt
     from vsbench.data.cache import content_key
     from vsbench.data.generate import cached_path
     from vsbench.errors import VsbenchError
-    from vsbench.suites.datasets import generation_spec
 
     try:
-        manifest = fmt.read_manifest(cached_path(generation_spec(dataset, profile)))
+        manifest = fmt.read_manifest(cached_path(generation))
     except (VsbenchError, OSError):  # not rendered (or not readable): the run renders it
         return None
     return content_key(manifest["shards"]) if manifest.get("complete") else None
 
 
-def cached_cells(spec: SuiteSpec, profile: Profile, seeds: int | None = None) -> set[str]:
+def cached_runs(work: RunWork) -> set[str]:
     """The runs (labels: cell ids, ``<cell>.seed<k>``) whose result the run will reuse: their
     data is rendered and a result is stored under their key. (A run whose data is not rendered
     yet counts as not cached: its key depends on the data's bytes.)"""
-    from vsbench.suites import cache, keys
-    from vsbench.suites.runner import cell_identities
+    from vsbench.suites import cache
 
-    hashes = {name: _existing_hash(d, profile) for name, d in spec.datasets.items()}
-    runs = spec.seed_runs(seeds)
-    identities = cell_identities(spec, profile, runs)
+    hashes = {item.name: _existing_hash(item.generation) for item in work.datasets}
     found = set()
-    for run in runs:
-        cell = run.cell
-        roles = {r: getattr(cell, r) for r in ("train", "val", "test") if getattr(cell, r)}
-        data = {role: hashes.get(name) for role, name in roles.items()}
-        if any(h is None for h in data.values()):
-            continue
-        key = keys.cell_key(identities[run.label], data)
-        if (cache.cells_dir() / key / "result.json").exists():
-            found.add(run.label)
+    for item in work.runs:
+        key = item.key(hashes)
+        if key is not None and (cache.cells_dir() / key / "result.json").exists():
+            found.add(item.label)
     return found
 
 
@@ -586,35 +579,36 @@ def _servo_work(
     return work, specs
 
 
-def plan_run(spec: SuiteSpec, profile: Profile, seeds: int | None = None) -> RunPlan:
-    """What a run of ``spec`` under ``profile`` will do, from what the cache holds now: every
-    seed of every row (``seeds`` as ``run_suite`` takes it)."""
-    from vsbench.suites.datasets import generation_spec
+def plan_run(
+    spec: SuiteSpec, profile: Profile, seeds: int | None = None, work: RunWork | None = None
+) -> RunPlan:
+    """What a run of ``spec`` under ``profile`` will do, from what the cache holds now: the
+    runner's work items (``vsbench.suites.work``; planned here from ``seeds`` where not given),
+    each priced."""
+    from vsbench.suites.work import plan_work
 
-    cached = cached_cells(spec, profile, seeds)
+    work = plan_work(spec, profile, seeds) if work is None else work
+    cached = cached_runs(work)
     cells: list[CellWork] = []
     render_specs: dict[str, Any] = {}
-    for run in spec.seed_runs(seeds):
-        cell, done = run.cell, run.label in cached
+    for item in work.runs:
+        cell, done = item.cell, item.label in cached
         if cell.task == "regression":
-            work = _regression_work(spec, profile, cell, done)
+            priced = _regression_work(spec, profile, cell, done)
         elif cell.task == "servo":
-            work, specs = _servo_work(spec, profile, cell, done)
-            if not work.cached:
+            priced, specs = _servo_work(spec, profile, cell, done)
+            if not priced.cached:
                 for key, gen in specs.items():
                     render_specs.setdefault(key, gen)
         else:
-            work = CellWork(cell=cell.id, task=cell.task, cached=done)
-        cells.append(replace(work, cell=run.label))
+            priced = CellWork(cell=cell.id, task=cell.task, cached=done)
+        cells.append(replace(priced, cell=item.label))
     data = []
-    used = {name for c in spec.all_cells() for name in (c.train, c.val, c.test) if name}
-    for name, dataset in spec.datasets.items():
-        if name not in used:
-            continue
-        gen = generation_spec(dataset, profile)
+    for item in work.datasets:
+        gen = item.generation
         key = render_key(gen.scene, gen.size, gen.randomization.to_dict())
         pairs, shards = _pairs_left(gen)
-        data.append(DataWork(name, key, pairs, shards, profile.data_workers))
+        data.append(DataWork(item.name, key, pairs, shards, profile.data_workers))
         if pairs:
             render_specs.setdefault(key, gen)
     return RunPlan(cells=cells, data=data, render_specs=render_specs)
@@ -775,12 +769,14 @@ def estimate_run(
     profile: Profile,
     status: Callable[[str], None] | None = None,
     seeds: int | None = None,
+    work: RunWork | None = None,
 ) -> RunEstimate:
-    """Plan the run, time what it needs on this machine, and estimate its seconds."""
+    """Price the run's work items (``work``, or those of ``seeds``), time what they need on
+    this machine, and estimate its seconds."""
     from vsbench.hardware import cpu_sample, cpus_busy_elsewhere
 
     started, before = time.perf_counter(), cpu_sample()
-    plan = plan_run(spec, profile, seeds)
+    plan = plan_run(spec, profile, seeds, work)
     rates, measured = measure(plan, profile, status)
     estimate = estimate_seconds(plan, rates)
     after = cpu_sample()

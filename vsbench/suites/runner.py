@@ -15,9 +15,10 @@ from vsbench import interrupts, plugins, provenance
 from vsbench.atomic import write_json_atomic
 from vsbench.errors import UsageError
 from vsbench.profiles import Profile, get_profile
-from vsbench.suites import cache, keys
+from vsbench.suites import cache
 from vsbench.suites.results import CellResult, read_result, write_result
 from vsbench.suites.spec import CellSpec, SeedRun, SuiteSpec, load_spec
+from vsbench.suites.work import plan_work
 
 if TYPE_CHECKING:
     from vsbench.training.progress import TrainProgress
@@ -157,27 +158,6 @@ def without_cells(spec: SuiteSpec, skipped: set[str]) -> SuiteSpec:
     """``spec`` with the cells ``skipped`` left out (a matrix becomes its listed cells)."""
     kept = [cell.model_dump() for cell in spec.all_cells() if cell.id not in skipped]
     return SuiteSpec.model_validate({**spec.model_dump(), "cells": kept, "matrix": None})
-
-
-def cell_identities(
-    spec: SuiteSpec, profile: Profile, runs: list[SeedRun] | None = None
-) -> dict[str, dict[str, Any]]:
-    """Run label -> identity (``vsbench.suites.keys``) of every run (default: the suite's
-    ``seed_runs()``; with one seed a label is the cell's id); computed before anything runs,
-    so that a module whose code cannot be read stops the run at once, in one line."""
-    from vsbench.suites import datasets
-
-    dataset_keys = {
-        name: datasets.generation_spec(dataset, profile).key
-        for name, dataset in spec.datasets.items()
-    }
-    identities = {}
-    for run in spec.seed_runs() if runs is None else runs:
-        cell = run.cell
-        roles = {r: getattr(cell, r) for r in ("train", "val", "test") if getattr(cell, r)}
-        keys_by_role = {role: dataset_keys[name] for role, name in roles.items()}
-        identities[run.label] = keys.cell_identity(spec, profile, cell, keys_by_role)
-    return identities
 
 
 def execute_cell(prepared: PreparedCell, report: Report) -> CellResult:
@@ -343,15 +323,14 @@ def run_suite(
             else ""
         )
         raise UsageError("; ".join(problems) + hint)
-    runs = spec.seed_runs(seeds)
-    identities = cell_identities(spec, profile, runs)
+    work = plan_work(spec, profile, seeds)
     cache.ensure_writable(home, "vsbench home")
     folder = cache.ensure_writable(results_folder(root, spec.name, profile.name), "results")
     # The whole spec, skipped cells included: what ``vsbench cache`` reads the suite from.
     write_json_atomic(folder / "suite.json", full_spec.model_dump(mode="json"))
 
     jobs_at_once = jobs if executor_name == "local" else 1
-    display = display or Display(spec.name, profile.name, len(runs), jobs=jobs_at_once)
+    display = display or Display(spec.name, profile.name, len(work.runs), jobs=jobs_at_once)
     outcome = SuiteOutcome(spec, profile, folder, skipped=missing)
     running: dict[str, str] = {}  # what runs now, for the message of an interrupt
 
@@ -369,7 +348,7 @@ def run_suite(
 
             running["estimate"] = "the run's time was being estimated"
             try:
-                estimated = estimate_run(spec, profile, status=display.status, seeds=seeds)
+                estimated = estimate_run(spec, profile, status=display.status, work=work)
             except Exception as exc:  # an estimate that fails must not stop the run
                 interrupts.raise_if_received()
                 display.status("")
@@ -379,21 +358,18 @@ def run_suite(
                 display.note(estimated.line())
             running.clear()
         ready = {}
-        for name, dataset in spec.datasets.items():
-            if any(name in (c.train, c.val, c.test) for c in spec.all_cells()):
-                display.stage("data", f"dataset {name}")
-                running["data"] = f"dataset {name} was being prepared"
-                ready[name] = datasets.ensure(dataset, profile)
+        for item in work.datasets:
+            display.stage("data", f"dataset {item.name}")
+            running["data"] = f"dataset {item.name} was being prepared"
+            ready[item.name] = datasets.ensure(item.dataset, profile)
         display.finished_data()
         running.clear()
+        hashes = {name: dataset.data_hash for name, dataset in ready.items()}
         pending = []
-        for run in runs:
-            cell, label = run.cell, run.label
-            identity = identities[label]
-            config = identity["config"]
-            roles = {r: getattr(cell, r) for r in ("train", "val", "test") if getattr(cell, r)}
-            data_hashes = {role: ready[name].data_hash for role, name in roles.items()}
-            key = keys.cell_key(identity, data_hashes)
+        for item in work.runs:
+            label = item.label
+            key = item.key(hashes)
+            assert key is not None  # every dataset of every run is ready
             cell_folder = cache.cells_dir() / key
             finished = cell_folder / "result.json"
             if finished.exists():
@@ -403,20 +379,19 @@ def run_suite(
                 outcome.reused.append(label)
                 display.finished(label, result.status, reused=True)
                 continue
-            datasets_by_role = {role: ready[name].path for role, name in roles.items()}
             pending.append(
                 PreparedCell(
                     spec.name,
                     spec.version,
                     profile,
-                    cell,
+                    item.cell,
                     key,
                     cell_folder,
-                    datasets_by_role,
-                    config,
+                    {role: ready[name].path for role, name in item.roles.items()},
+                    item.identity["config"],
                     commit,
-                    identity,
-                    run.index,
+                    item.identity,
+                    item.run.index,
                 )
             )
         # Only what was asked for: an executor written for ``cls(jobs, address)`` still works.
