@@ -96,6 +96,7 @@ ORCHESTRATING: frozenset[str] = frozenset(
         "vsbench.interrupts",
         "vsbench.leaderboard",
         "vsbench.leaderboard.bins",
+        "vsbench.leaderboard.orderings",
         "vsbench.leaderboard.publish",
         "vsbench.leaderboard.render",
         "vsbench.leaderboard.seeds",

@@ -17,6 +17,7 @@ from vsbench.errors import UsageError
 from vsbench.leaderboard import (
     FORMATS,  # noqa: F401 (the formats renderers exist for)
     bins,
+    orderings,
 )
 from vsbench.leaderboard.table import ARROWS, Leaderboard, Row
 
@@ -83,6 +84,90 @@ def _footer(board: Leaderboard) -> str:
     )
 
 
+def ordering_summary(board: Leaderboard) -> list[list[str]]:
+    """Per metric with paper figures: its header, then how many of the pairs the paper orders
+    the board reproduces, reverses and cannot resolve."""
+    return [
+        [board.header(metric), *(str(tally[v]) for v in orderings.VERDICTS)]
+        for metric, tally in orderings.counts(board.orderings).items()
+    ]
+
+
+def ordering_details(board: Leaderboard) -> list[list[str]]:
+    """The primary metric's pairs: the paper's order with its figures, the board's values of
+    the same rows, the adjusted p-value and the verdict."""
+    lines = []
+    for ordering in board.orderings:
+        if ordering.metric != board.primary_metric:
+            continue
+        sign = ">" if board.metrics[ordering.metric].direction == "up" else "<"
+        paper = [board.number(ordering.metric, value) for value in ordering.paper]
+        shown = [board.number(ordering.metric, value) for value in ordering.board]
+        p = "by value" if ordering.by_value else "—"
+        if ordering.adjusted_p is not None:
+            p = f"{ordering.adjusted_p:.3f}"
+        lines.append(
+            [
+                f"{ordering.better} {sign} {ordering.worse}",
+                f"{paper[0]} {sign} {paper[1]}",
+                f"{shown[0]} vs {shown[1]}",
+                p,
+                ordering.verdict,
+            ]
+        )
+    return lines
+
+
+ORDERING_HEADERS = ["paper's order", "paper", "board", "adjusted p", "verdict"]
+
+
+def ordering_intro(board: Leaderboard) -> str:
+    return (
+        "Each pair of rows the paper puts in an order, against this board: reproduced where "
+        "the board has the same order and the difference is significant, reversed where its "
+        "order is the opposite and significant, not resolved otherwise (the board's two-level "
+        "bootstrap, Holm-corrected over the pairs of the rows with paper figures, per metric, "
+        f"α = {orderings.ALPHA:g}; a metric that does not vary, such as a size, by value)."
+    )
+
+
+def _markdown_orderings(board: Leaderboard) -> list[str]:
+    if not board.orderings:
+        return []
+    lines = ["", "## The paper's orderings", "", ordering_intro(board), ""]
+    lines += ["| metric | " + " | ".join(orderings.VERDICTS) + " |", "|---|---|---|---|"]
+    lines += ["| " + " | ".join(texts) + " |" for texts in ordering_summary(board)]
+    details = ordering_details(board)
+    if details:
+        lines += ["", f"{board.header(board.primary_metric)}:", ""]
+        lines += ["| " + " | ".join(ORDERING_HEADERS) + " |", "|---|---|---|---|---|"]
+        lines += ["| " + " | ".join(texts) + " |" for texts in details]
+    return lines
+
+
+def _html_table(headers: list[str], rows: list[list[str]]) -> str:
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in headers)
+    body = "".join(
+        "<tr>" + "".join(f"<td>{html.escape(t)}</td>" for t in texts) + "</tr>" for texts in rows
+    )
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _html_orderings(board: Leaderboard) -> str:
+    if not board.orderings:
+        return ""
+    parts = [
+        "<h2>The paper's orderings</h2>",
+        f"<p>{html.escape(ordering_intro(board))}</p>",
+        _html_table(["metric", *orderings.VERDICTS], ordering_summary(board)),
+    ]
+    details = ordering_details(board)
+    if details:
+        parts.append(f"<p>{html.escape(board.header(board.primary_metric))}:</p>")
+        parts.append(_html_table(ORDERING_HEADERS, details))
+    return "\n".join(parts) + "\n"
+
+
 def to_markdown(board: Leaderboard) -> str:
     headers = ["cell", *lead_columns(board), *(title for _, title, _ in header_cells(board))]
     lines = [f"# {board.name}", ""]
@@ -100,6 +185,7 @@ def to_markdown(board: Leaderboard) -> str:
         lines.append(f"- `{row.cell}` failed: {row.error}")
     if board.difficulty:
         lines += ["", *bins.markdown(board.difficulty)]
+    lines += _markdown_orderings(board)
     return "\n".join(lines).rstrip() + "\n"
 
 
@@ -142,6 +228,7 @@ def to_json(board: Leaderboard) -> str:
         "ranking_note": board.ranking_note,
         "rules_note": board.rules_note,
         "difficulty": board.difficulty,
+        "orderings": [ordering.to_dict() for ordering in board.orderings],
         "rows": [
             {
                 "cell": row.cell,
@@ -544,7 +631,7 @@ th[data-order="desc"]::after {{ content: " ▼"; }}
 <h2>{html.escape(board.header(board.primary_metric))}</h2>
 {_bar_chart_svg(board)}
 <p>{html.escape(_footer(board))}</p>
-<script>{HTML_SCRIPT}</script>
+{_html_orderings(board)}<script>{HTML_SCRIPT}</script>
 </body></html>
 """
 

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from vsbench.errors import UsageError
+from vsbench.leaderboard.orderings import Ordering, paper_orderings
 from vsbench.suites.results import CellResult, MetricValue
 from vsbench.suites.spec import MetricSpec, SuiteSpec
 
@@ -53,6 +54,9 @@ class Leaderboard:
     rules_note: str = ""
     # Scenario -> axis -> the rows' difficulty bins (``vsbench.leaderboard.bins``).
     difficulty: dict[str, Any] = field(default_factory=dict)
+    # The pairs of rows the paper orders, with the board's verdict on each
+    # (``vsbench.leaderboard.orderings``).
+    orderings: list[Ordering] = field(default_factory=list)
 
     @property
     def ranked(self) -> bool:
@@ -198,6 +202,7 @@ def build(spec: SuiteSpec, profile: str, results: list[CellResult]) -> Leaderboa
         difficulty=bins.difficulty(
             spec.name, {name: e.model_dump() for name, e in spec.bins.items()}, finished
         ),
+        orderings=paper_orderings(spec, rows, finished),
     )
 
 
@@ -282,6 +287,7 @@ def from_json(data: dict[str, Any]) -> Leaderboard:
         ranking_note=str(data.get("ranking_note") or ""),
         rules_note=str(data.get("rules_note") or ""),
         difficulty=dict(data.get("difficulty") or {}),
+        orderings=[Ordering.from_dict(o) for o in data.get("orderings") or []],
     )
 
 
