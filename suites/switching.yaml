@@ -141,6 +141,20 @@ cells:
     params: {method: cnn_dvs, scenarios: [proximal, distal, perturbed]}
     # lsd_only's fit settings: the same LSD regressor, trained once for both.
     profile_params: {quick: {episodes: 100, fit: {epochs: 4}}}
+  # DVS's final error at 64² stops at 2–3 mm (a pixel spans about 3 cm of table): the same
+  # network and episodes rendered at 128², DVS servoing on them, the CNN seeing them at 64²
+  # (docs/classical.md).
+  - id: cnn_dvs_128
+    task: servo
+    encoder: ours_resnet18
+    train: lsd
+    val: null
+    test: null
+    params:
+      method: cnn_dvs
+      scenarios: [proximal, distal, perturbed]
+      options: {render_size: 128}
+    profile_params: {quick: {episodes: 100, fit: {epochs: 4}}}
 
 metrics:
   # MiB (2^20 bytes) of the saved weights (the key keeps version 1's name, which published

@@ -4,6 +4,7 @@ precision."""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -46,17 +47,40 @@ class CnnDvsPolicy(NetworkPolicy):
         networks: dict[str, Network],
         dvs: DvsPolicy,
         corrections: dict[str, bool],
+        render_size: int | None = None,
         **rule: Any,
     ) -> None:
-        super().__init__(networks, **corrections, **rule, dvs=dvs.describe())
+        super().__init__(
+            networks, **corrections, **rule, dvs=dvs.describe(), render_size=render_size
+        )
         self.dvs = dvs
         self.rule = rule
         self.near: Any = None
+        # The episodes render at ``render_size`` where given, so that DVS sees every pixel of
+        # the larger image; the CNN sees them shrunk to the size it was trained at.
+        self.network_size = self.image_size
+        if render_size is not None:
+            if self.network_size is not None and render_size < self.network_size:
+                raise UsageError(
+                    f"cnn_dvs render_size must be at least the CNN's {self.network_size}, "
+                    f"got {render_size}"
+                )
+            self.image_size = render_size
+
+    def _for_network(self, images: np.ndarray) -> np.ndarray:
+        """``images`` at the CNN's size (area-averaged), or as they are where they already are."""
+        import cv2
+        import numpy as np
+
+        size = self.network_size
+        if size is None or images.shape[1:3] == (size, size):
+            return images
+        return np.stack([cv2.resize(i, (size, size), interpolation=cv2.INTER_AREA) for i in images])
 
     def start(self, references: np.ndarray) -> None:
         import numpy as np
 
-        super().start(references)
+        super().start(self._for_network(references))
         self.dvs.start(references)
         self.near = np.zeros(len(references), dtype=bool)
 
@@ -70,7 +94,13 @@ class CnnDvsPolicy(NetworkPolicy):
         velocity = np.zeros((b, 6))
         far_rows = np.nonzero(~near)[0]
         if far_rows.size:
-            pose = self.pose("lsd", observation, far_rows)
+            seen = _rows(observation, far_rows)
+            seen = replace(
+                seen,
+                current=self._for_network(seen.current),
+                reference=self._for_network(seen.reference),
+            )
+            pose = self.pose("lsd", seen)
             if self.rule["rule"] == "pose":
                 close = (np.linalg.norm(pose[:, :3], axis=1) < self.rule["near_t"]) & (
                     np.linalg.norm(pose[:, 3:], axis=1) < self.rule["near_r"]
@@ -95,7 +125,7 @@ class CnnDvsPolicy(NetworkPolicy):
 
 def _rows(observation: Observation, rows: np.ndarray) -> Observation:
     """The observation of the episodes at ``rows`` alone."""
-    depth = observation.reference_depth
+    depth, camera = observation.reference_depth, observation.intrinsics
     return Observation(
         observation.current[rows],
         observation.reference[rows],
@@ -103,7 +133,7 @@ def _rows(observation: Observation, rows: np.ndarray) -> Observation:
         observation.photometric[rows],
         observation.step,
         observation.truth[rows],
-        intrinsics=observation.intrinsics[rows],
+        intrinsics=None if camera is None else camera[rows],
         reference_depth=None if depth is None else depth[rows],
     )
 
@@ -155,12 +185,15 @@ class CnnDvs(Method):
         symmetric: bool = True,
         precision: str = "auto",
         fast: bool = True,
+        render_size: int | None = None,
     ) -> CnnDvsPolicy:
         """``rule``: ``pose`` (DVS once the CNN's estimate is within ``near_t`` m and
         ``near_r`` rad) or ``photometric`` (once the photometric error is below
         ``near_photometric``); ``latch``: DVS keeps an episode it took; ``interaction``,
         ``mu``, ``blur``, ``levels``: DVS's options (``vsbench plugins show method dvs``);
-        ``calibrate_bias``, ``symmetric``, ``precision``, ``fast``: the CNN's, as lsd_only's."""
+        ``calibrate_bias``, ``symmetric``, ``precision``, ``fast``: the CNN's, as lsd_only's;
+        ``render_size``: the side the episodes render at (default: the CNN's training size),
+        which DVS servos on while the CNN sees each image shrunk to its own size."""
         from vsbench_classical.dvs import Dvs
 
         self.read_artifact(artifact)
@@ -173,6 +206,10 @@ class CnnDvs(Method):
         ):
             if not isinstance(value, (int, float)) or not value > 0:
                 raise UsageError(f"cnn_dvs {option} must be a number > 0, got {value!r}")
+        if render_size is not None and (
+            isinstance(render_size, bool) or not isinstance(render_size, int) or render_size < 16
+        ):
+            raise UsageError(f"cnn_dvs render_size must be an integer >= 16, got {render_size!r}")
         dvs = Dvs().policy(None, interaction=interaction, mu=mu, blur=blur, levels=levels)
         networks = load_networks(Path(artifact), ["lsd"], precision, fast)
         networks["lsd"].require("pose", "far expert")
@@ -184,5 +221,6 @@ class CnnDvs(Method):
             near_t=float(near_t),
             near_r=float(near_r),
             near_photometric=float(near_photometric),
+            render_size=render_size,
             latch=bool(latch),
         )

@@ -58,7 +58,7 @@ def test_a_wide_board_prints_a_table_per_scenario_with_every_value_whole() -> No
     # lsd_only is the second row: its proximal PE is 2 + 0.01 × the column's index (1).
     assert board.rows[1].cell == "lsd_only"
     assert f" {board.number('proximal_pe', 2.01)} │" in row
-    last = next(line for line in text.splitlines() if line.startswith("│ cnn_dvs "))
+    last = next(line for line in text.splitlines() if line.startswith("│ cnn_dvs_128 "))
     assert "failed" in last
 
 

@@ -36,8 +36,10 @@ def test_switching_spec_has_the_paper_rows_and_columns() -> None:
         "pbvs_features",
         "pbvs_features_224",
         "cnn_dvs",
+        "cnn_dvs_128",
     ]
     assert spec.all_cells()[ids.index("pbvs_features_224")].params["size"] == 224
+    assert spec.all_cells()[ids.index("cnn_dvs_128")].params["options"] == {"render_size": 128}
     # The paper's 100 episodes per scenario on the quick profile as on the paper one.
     assert all(cell.params_for("quick")["episodes"] == 100 for cell in spec.all_cells())
     assert all("episodes" not in cell.params_for("smoke") for cell in spec.all_cells())

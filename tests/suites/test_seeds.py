@@ -162,7 +162,7 @@ def test_the_estimate_plans_every_seed_as_its_own_training(home: Path) -> None:
     plan = plan_run(spec, get_profile("smoke"), seeds=2)
     works = {w.cell: w for w in plan.cells}
     # The rows that train nothing keep their one seed.
-    assert len(works) == sum(cell.seeds or 2 for cell in spec.all_cells()) == 18
+    assert len(works) == sum(cell.seeds or 2 for cell in spec.all_cells()) == 20
     assert "dvs.seed1" not in works and "cnn_dvs.seed1" in works
     (seed0,), (seed1,) = works["lsd_only"].trainings, works["lsd_only.seed1"].trainings
     assert seed0.shared is not None and seed1.shared is not None

@@ -113,12 +113,59 @@ def test_cnn_dvs_servos_in_closed_loop(fitted: dict[str, Path]) -> None:
         assert set(episode.mode) == {MODE_SSD}
 
 
+def test_a_larger_render_is_dvs_s_while_the_cnn_sees_its_own_size(
+    fitted: dict[str, Path],
+) -> None:
+    """With ``render_size``, episodes render at that side; DVS servos on the full image and the
+    CNN gets each image area-averaged to the size it was trained at."""
+    import cv2
+
+    method = plugins.get("method", "cnn_dvs").obj()
+    policy = method.policy(fitted["cnn_dvs"], render_size=2 * SIZE)
+    assert (policy.image_size, policy.network_size) == (2 * SIZE, SIZE)
+    seen: list[tuple[int, ...]] = []
+    network = policy.networks["lsd"]
+    outputs = network.outputs
+
+    def spy(current: np.ndarray, *args: Any, **kwargs: Any) -> dict[str, np.ndarray]:
+        seen.append(current.shape)
+        return outputs(current, *args, **kwargs)
+
+    network.outputs = spy  # type: ignore[method-assign]
+    with plugins.get("scene", "tabletop").obj(size=2 * SIZE) as scene:
+        run = run_episodes(scene, policy, "proximal", 2, ServoSettings(steps=3), method="cnn_dvs")
+        assert run.policy["render_size"] == 2 * SIZE
+        assert seen and all(shape[1:3] == (SIZE, SIZE) for shape in seen)
+        assert policy.dvs.references.shape[1:] == (2 * SIZE, 2 * SIZE)
+        # The CNN's estimate from a shrunk render is its estimate on that image.
+        scene.randomize(1)
+        big = scene.render(np.stack([scene.reference_pose()] * 2))
+    small = np.stack([cv2.resize(i, (SIZE, SIZE), interpolation=cv2.INTER_AREA) for i in big])
+    # The CNN leads every row (uncalibrated, its estimate on two like images is not zero).
+    far = {"near_t": 1e-9, "near_r": 1e-9, "calibrate_bias": False}
+    plain = method.policy(fitted["cnn_dvs"], **far)
+    shrinking = method.policy(fitted["cnn_dvs"], render_size=2 * SIZE, **far)
+    shrinking.start(big)
+    plain.start(small)
+    n = len(big)
+    photometric, truth = np.ones(n), np.zeros((n, 6))
+    large = shrinking.estimate(
+        Observation(big[::-1].copy(), big, np.arange(n), photometric, 0, truth)
+    )
+    alone = plain.estimate(
+        Observation(small[::-1].copy(), small, np.arange(n), photometric, 0, truth)
+    )
+    assert np.allclose(large.velocity, alone.velocity, atol=1e-6)
+
+
 @pytest.mark.parametrize(
     ("options", "message"),
     [
         ({"rule": "distance"}, "rule must be one of pose, photometric"),
         ({"near_t": 0}, "near_t must be a number > 0"),
         ({"levels": 0}, "levels must be an integer >= 1"),
+        ({"render_size": 8}, "render_size must be an integer >= 16"),
+        ({"render_size": 16}, "render_size must be at least the CNN's 32"),
     ],
 )
 def test_bad_options_are_one_line(
