@@ -249,6 +249,9 @@ def test_the_plan_of_switching_prices_each_shared_network_once(tmp_path, monkeyp
     signatures = {t.shared for c in cells.values() for t in c.trainings if t.shared}
     # Per seed: LSD, SSD, classifier, comb, joint.
     assert len(signatures) == 2 * 5
+    # pbvs_features_224 renders its episodes at 224², the other rows at the profile's 64².
+    assert cells["pbvs_features_224"].render_key.startswith("tabletop@224:")
+    assert cells["pbvs_features"].render_key.startswith("tabletop@64:")
 
 
 class _Clock:

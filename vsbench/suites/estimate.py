@@ -550,15 +550,16 @@ def _servo_work(
             specs[render_key(plan[0].scene, plan[0].size, plan[0].randomization.to_dict())] = plan[
                 0
             ]
-    # The servo scene renders one image a step, at the profile's size, randomized as the
-    # cell's training set is (as the transfer set is, where the cell has one).
+    # The servo scene renders one image a step, at the profile's size (the cell's ``size``
+    # where it sets one, as the servo task renders a method without a trained size),
+    # randomized as the cell's training set is (as the transfer set is, where it has one).
     servo_randomization = train.randomization if train is not None else None
     if plan is not None:
         servo_randomization = params["transfer"].get("randomization") or None
     servo_spec = make_spec(
         scene=SERVO_SCENE if plan is None else plan[0].scene,
         n=PROBE_WARM_PAIRS + PROBE_PAIRS,
-        size=profile.image_size,
+        size=int(params.get("size", profile.image_size)),
         randomization=servo_randomization,
     )
     key = render_key(servo_spec.scene, servo_spec.size, servo_spec.randomization.to_dict())
