@@ -112,11 +112,14 @@ def test_fast_path_would_see_a_wrong_reference(artifacts: dict[str, Path]) -> No
     assert np.abs(wrong - right).max() > 1e-4
 
 
-def test_bf16_estimates_are_close_to_fp32(artifacts: dict[str, Path]) -> None:
-    from vsbench.hardware import cpu_has_fast_bf16
+def test_bf16_estimates_are_close_to_fp32(
+    artifacts: dict[str, Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import vsbench.hardware
 
-    if not cpu_has_fast_bf16():
-        pytest.skip("this CPU has no native bf16 path (the fast path falls back to fp32)")
+    # The bf16 path on every CPU: where bf16 is not native torch emulates it (slower, the same
+    # numbers), so this checks the path the bf16 machines take wherever the suite runs.
+    monkeypatch.setattr(vsbench.hardware, "cpu_has_fast_bf16", lambda: True)
     rng = np.random.default_rng(2)
     references = _images(rng, 4)
     steps = [_images(rng, 3) for _ in range(2)]
