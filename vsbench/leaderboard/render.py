@@ -429,25 +429,39 @@ def _latex_group_header(board: Leaderboard, keys: list[str], lead: int = 0) -> l
     return [" & ".join(cells) + r" \\", "".join(rules)]
 
 
-def _latex_cell(board: Leaderboard, row: Row, key: str) -> str:
+def _cell_lines(board: Leaderboard, row: Row, key: str) -> list[str]:
+    """A LaTeX cell's text as it prints, line by line: ``value ± spread`` and, below it, the
+    interval (on the same line where there is no spread)."""
     measured = row.values.get(key)
     if row.status != "ok":
-        return "failed"
+        return ["failed"]
     if measured is None or measured.value is None:
-        return _latex_number("—")
-    text = _latex_number(board.number(key, measured.value))
+        return ["—"]
+    text = board.number(key, measured.value)
     if board.latex_spread and measured.spread is not None:
-        text += r" $\pm$ " + _latex_number(board.number(key, measured.spread))
-    if board.latex_spread and measured.interval is not None:
-        low, high = (_latex_number(board.number(key, bound)) for bound in measured.interval)
-        # Braced, so that no bracket can be read as the optional argument of a command.
-        interval = f"{{[}}{low}, {high}{{]}}"
-        if measured.spread is None:
-            return f"{text} {interval}"
-        # Below value ± spread, as the terminal's table puts it: all three on one line are too
-        # wide for a column of a two-column paper once a board has a few such metrics.
-        return rf"\begin{{tabular}}[t]{{@{{}}r@{{}}}}{text}\\{interval}\end{{tabular}}"
-    return text
+        text += f" ± {board.number(key, measured.spread)}"
+    if not (board.latex_spread and measured.interval is not None):
+        return [text]
+    low, high = (board.number(key, bound) for bound in measured.interval)
+    interval = f"[{low}, {high}]"
+    # Below value ± spread, as the terminal's table puts it: all three on one line are too
+    # wide for a column of a two-column paper once a board has a few such metrics.
+    return [text, interval] if measured.spread is not None else [f"{text} {interval}"]
+
+
+def _latex_line(text: str) -> str:
+    """One printed line of a cell in LaTeX: numbers as ``_latex_number`` sets them, ``±`` in
+    math, and brackets braced, so that no bracket reads as a command's optional argument."""
+    parts = [_latex_number(part) for part in text.split(" ± ")]
+    line = r" $\pm$ ".join(parts)
+    return line.replace("[", "{[}").replace("]", "{]}")
+
+
+def _latex_cell(board: Leaderboard, row: Row, key: str) -> str:
+    lines = [_latex_line(line) for line in _cell_lines(board, row, key)]
+    if len(lines) == 1:
+        return lines[0]
+    return rf"\begin{{tabular}}[t]{{@{{}}r@{{}}}}{lines[0]}\\{lines[1]}\end{{tabular}}"
 
 
 WIDE_TABLE = 12
@@ -459,18 +473,11 @@ COLUMN_CHARS = 58
 PAGE_CHARS = 120
 
 
-def _visible_chars(cell: str) -> int:
-    """How many characters a LaTeX cell of ours prints on its widest line."""
-    text = cell.replace(r"$\pm$", "±").replace("$-$", "-").replace("\\_", "_")
-    text = text.replace("{[}", "[").replace("{]}", "]").replace(r"\end{tabular}", "")
-    text = re.sub(r"\\begin\{tabular\}\[t\]\{@\{\}r@\{\}\}", "", text)
-    text = re.sub(r"\\textbf\{(.*)\}", r"\1", text)
-    return max(len(line.strip()) for line in text.split("\\\\"))
-
-
-def _estimated_chars(rows: list[list[str]]) -> float:
-    columns = max(len(row) for row in rows)
-    widest = [max(_visible_chars(row[i]) for row in rows if i < len(row)) for i in range(columns)]
+def _estimated_chars(widths: list[list[int]]) -> float:
+    """Characters across a table, from each row's cells' printed widths (a cell's widest
+    line), plus 1.5 a column for the spacing."""
+    columns = max(len(row) for row in widths)
+    widest = [max(row[i] for row in widths if i < len(row)) for i in range(columns)]
     return sum(widest) + 1.5 * columns
 
 
@@ -483,7 +490,7 @@ def to_latex(board: Leaderboard, columns: str = "paper") -> str:
     lead = [name.capitalize() for name in lead_columns(board)]
     environment = "table*" if columns == "all" else "table"
     wide = len(keys) > WIDE_TABLE
-    body = []
+    body, printed = [], []
     for row in board.rows:
         cells = [_latex_cell(board, row, key) for key in keys]
         name = latex_text(row.cell, "cell id")
@@ -491,8 +498,13 @@ def to_latex(board: Leaderboard, columns: str = "paper") -> str:
             name = rf"\textbf{{{name}}}"
         leading = [latex_text(text, "group") for text in lead_texts(board, row)]
         body.append([name, *leading, *cells])
+        plain = [row.cell, *lead_texts(board, row)]
+        printed.append(
+            [len(text) for text in plain]
+            + [max(map(len, _cell_lines(board, row, key))) for key in keys]
+        )
     budget = PAGE_CHARS if columns == "all" else COLUMN_CHARS
-    small = wide or (bool(body) and _estimated_chars(body) > budget)
+    small = wide or (bool(printed) and _estimated_chars(printed) > budget)
     name = latex_text(board.name, "leaderboard name")
     paper_rows = [r for r in board.rows if any(r.paper.get(key) is not None for key in keys)]
     caption = f"{name}, measured with vsbench (profile {latex_text(board.profile, 'profile')})."
