@@ -14,8 +14,6 @@ from vsbench.profiles import Profile
 from vsbench.suites import keys
 from vsbench.suites.spec import CellSpec, SeedRun, SuiteDataset, SuiteSpec
 
-ROLES = ("train", "val", "test")
-
 
 @dataclass(frozen=True)
 class DatasetItem:
@@ -59,7 +57,7 @@ class RunWork:
 
 def roles_of(cell: CellSpec) -> dict[str, str]:
     """Role -> dataset name, for the roles a cell fills."""
-    return {role: getattr(cell, role) for role in ROLES if getattr(cell, role)}
+    return {role: getattr(cell, role) for role in keys.ROLES if getattr(cell, role)}
 
 
 def cell_identities(
