@@ -82,6 +82,7 @@ class FeaturePolicy(Policy):
         min_inliers: int,
         min_inlier_share: float,
         min_spread: float,
+        max_offset: float,
         ransac_px: float,
         iterations: int,
         refine: bool,
@@ -97,6 +98,7 @@ class FeaturePolicy(Policy):
         self.min_inliers = min_inliers
         self.min_inlier_share = min_inlier_share
         self.min_spread = min_spread
+        self.max_offset = max_offset
         self.ransac_px = ransac_px
         self.iterations = iterations
         self.refine = refine
@@ -286,6 +288,9 @@ class FeaturePolicy(Policy):
         label = np.concatenate([translation, rotation.ravel()])
         if not np.isfinite(label).all():
             return None, "PnP gave a non-finite pose"
+        problem = implausible_pose(R, tvec.ravel(), object_points[inliers], self.max_offset)
+        if problem:
+            return None, problem
         return label, ""
 
     def describe(self) -> dict[str, Any]:
@@ -297,6 +302,7 @@ class FeaturePolicy(Policy):
             "min_inliers": self.min_inliers,
             "min_inlier_share": self.min_inlier_share,
             "min_spread": self.min_spread,
+            "max_offset": self.max_offset,
             "ransac_px": self.ransac_px,
             "iterations": self.iterations,
             "refine": self.refine,
@@ -305,6 +311,25 @@ class FeaturePolicy(Policy):
             "contrast": self.contrast,
             "upscale": self.upscale,
         }
+
+
+def implausible_pose(R: np.ndarray, t: np.ndarray, inliers: np.ndarray, max_offset: float) -> str:
+    """Why the pose ``x_current = R X_ref + t`` cannot be the camera's, or "": it puts an
+    inlier (reference-frame points ``inliers``) behind the current camera, or the camera
+    farther from the reference than ``max_offset`` times the inliers' median depth (0: no
+    limit)."""
+    import numpy as np
+
+    # RANSAC on mismatched points (changed light, an occluder) can fit a degenerate pose
+    # kilometres away, which the PBVS law would then fly the camera to.
+    depths = inliers @ R.T[:, 2] + t[2]
+    if (depths <= 0).any():
+        return f"implausible pose ({int((depths <= 0).sum())} inliers behind the camera)"
+    offset = float(np.linalg.norm(R.T @ t))
+    reach = max_offset * float(np.median(inliers[:, 2]))
+    if max_offset and offset > reach:
+        return f"implausible pose (offset {offset:.3g} m > {reach:.3g} m)"
+    return ""
 
 
 def _narrowest_spread(points: np.ndarray) -> float:
@@ -366,6 +391,7 @@ class PbvsFeatures(Method):
         min_inliers: int = 6,
         min_inlier_share: float = 0.0,
         min_spread: float = 0.0,
+        max_offset: float = 1.0,
         ransac_px: float = 2.0,
         iterations: int = 200,
         refine: bool = True,
@@ -384,7 +410,9 @@ class PbvsFeatures(Method):
         depth, fewer than ``min_inliers`` RANSAC inliers, an inlier share of the matches below
         ``min_inlier_share``, or inliers whose spread (standard deviation along their
         narrowest direction) is below ``min_spread`` of the image side, where PnP is
-        ill-conditioned (0 turns either of these two off).
+        ill-conditioned (0 turns either of these two off), or a pose that cannot be the
+        camera's: an inlier behind it, or the camera farther from the reference than
+        ``max_offset`` times the inliers' median depth (0: no such limit).
 
         The images go grey, then ``contrast``: ``stretch`` (min-max to 0-255), ``clahe`` or
         ``none``, and are enlarged ``upscale`` times (bilinear) for detection. ``patch_size``:
@@ -416,6 +444,7 @@ class PbvsFeatures(Method):
                 "min_inlier_share", min_inlier_share, 0.0, 1.0, closed=True
             ),
             min_spread=_check_number("min_spread", min_spread, 0.0, 1.0, closed=True),
+            max_offset=_check_number("max_offset", max_offset, 0.0, closed=True),
             ransac_px=_check_number("ransac_px", ransac_px, 0.0),
             iterations=_check_int("iterations", iterations, 1),
             refine=refine,

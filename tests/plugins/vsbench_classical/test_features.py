@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from vsbench_classical.features import DETECTORS, FeaturePolicy, PbvsFeatures
+from vsbench_classical.features import DETECTORS, FeaturePolicy, PbvsFeatures, implausible_pose
 
 from vsbench import plugins
 from vsbench.api import Observation, UsageError, offset_pose, relative_pose_label
@@ -136,6 +136,35 @@ def test_bunched_inliers_are_a_lost_row(pairs224: dict[str, np.ndarray]) -> None
     assert (estimate.pose == 0).all()
 
 
+def test_a_pose_farther_than_max_offset_is_a_lost_row(pairs224: dict[str, np.ndarray]) -> None:
+    """The pairs are 3 cm apart at about 1 m depth: a limit of 1 mm loses every row."""
+    policy = PbvsFeatures().policy(max_offset=0.001)
+    policy.start(pairs224["reference"])
+    estimate = policy.estimate(observe(pairs224))
+    assert all(reason.startswith("implausible pose (offset ") for reason in estimate.lost)
+    assert (estimate.pose == 0).all()
+    # The default limit (the inliers' median depth) keeps them all.
+    default = PbvsFeatures().policy()
+    default.start(pairs224["reference"])
+    assert list(default.estimate(observe(pairs224)).lost) == [""] * 6
+
+
+def test_implausible_pose_rejects_points_behind_and_far_cameras() -> None:
+    rng = np.random.default_rng(0)
+    points = np.column_stack([rng.uniform(-0.4, 0.4, (20, 2)), rng.uniform(0.9, 1.1, 20)])
+    identity = np.eye(3)
+    assert implausible_pose(identity, np.array([0.02, -0.01, 0.03]), points, 1.0) == ""
+    # Moved 2 m forward along the optical axis, the camera has every point behind it.
+    behind = implausible_pose(identity, np.array([0.0, 0.0, -2.0]), points, 1.0)
+    assert behind == "implausible pose (20 inliers behind the camera)"
+    # A degenerate RANSAC fit kilometres away: lost, unless the limit is off.
+    far = np.array([3000.0, 0.0, 0.0])
+    assert implausible_pose(identity, far, points, 1.0).startswith(
+        "implausible pose (offset 3e+03 m > "
+    )
+    assert implausible_pose(identity, far, points, 0.0) == ""
+
+
 def test_the_episodes_index_the_references_of_start(pairs224: dict[str, np.ndarray]) -> None:
     """Rows shift as episodes drop out: row i belongs to episode episodes[i]."""
     policy = PbvsFeatures().policy()
@@ -221,6 +250,7 @@ def test_an_unknown_detector_is_a_one_line_usage_error() -> None:
         ("min_matches", 2.5),
         ("contrast", "gamma"),
         ("upscale", 0.5),
+        ("max_offset", -1.0),
         ("refine", "yes"),
     ],
 )
