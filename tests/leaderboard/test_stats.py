@@ -336,3 +336,13 @@ def test_bad_input_is_a_one_line_usage_error(call, message: str) -> None:
     with pytest.raises(UsageError, match=re.escape(message)) as raised:
         call()
     assert "\n" not in str(raised.value)
+
+
+def test_twelve_clearly_different_rows_get_twelve_groups() -> None:
+    """66 Holm-corrected pairs: with a fixed 2,000 replicates no p-value could fall below
+    alpha, and every row tied with every other (the oracle with the worst row included)."""
+    rng = np.random.default_rng(3)
+    rows = {f"row{i}": [0.01 * i + 0.0005 * rng.random(100)] for i in range(12)}
+    ranking = rank_groups(rows, higher_is_better=False)
+    assert len(set(ranking.letters.values())) == 12, ranking.letters
+    assert ranking.letters["row0"] == "a" and ranking.best == ["row0"]

@@ -245,6 +245,14 @@ def compact_letters(
     }
 
 
+def holm_resamples(pairs: int, alpha: float) -> int:
+    """The fewest bootstrap replicates with which ``pairs`` Holm-corrected comparisons can
+    reach ``alpha``: a p-value is at least 2 / (resamples + 1), and Holm multiplies the smallest
+    by ``pairs``. Asks for ten times that resolution, so that a clear difference is not lost to
+    the resampling's grain (with 2,000 replicates, 12 rows' 66 pairs could never differ)."""
+    return math.ceil(20 * max(pairs, 1) / alpha)
+
+
 def rank_groups(
     rows: Mapping[str, Sequence[np.ndarray]],
     *,
@@ -267,6 +275,7 @@ def rank_groups(
     _check_resamples(resamples)
     scores = {name: _seeds(values, f"row {name!r}") for name, values in rows.items()}
     names = list(scores)
+    resamples = max(resamples, holm_resamples(len(names) * (len(names) - 1) // 2, alpha))
     pvalues: dict[tuple[str, str], float] = {}
     unpaired: list[tuple[str, str]] = []
     for place, first in enumerate(names):
