@@ -128,7 +128,9 @@ def test_the_document_reports_a_table_wider_than_its_column(tmp_path):
 @pytest.mark.parametrize("columns", ["paper", "all"])
 def test_a_table_of_intervals_is_set_smaller_and_still_fits(columns, tmp_path):
     """Value ± spread over its interval in every metric of servo_recipe's board: at
-    \\footnotesize it overflowed a column by 15 pt; the estimate picks \\scriptsize."""
+    \\footnotesize it overflowed a column by 15 pt; the estimate picks \\scriptsize. The
+    plain board (56 characters) is set smaller in a column too, as the switching board of 55.5
+    characters overflowed it by 2 pt, and across the page it stays in \\footnotesize."""
     board = synthetic_board("servo_recipe")
     plain = to_latex(board, columns)
     for row in board.rows:
@@ -137,7 +139,8 @@ def test_a_table_of_intervals_is_set_smaller_and_still_fits(columns, tmp_path):
                 bounds = {"ci_low": 0.9 * value.value, "ci_high": 1.1 * value.value}
                 row.values[key] = value.model_copy(update=bounds)
     tex = to_latex(board, columns)
-    assert "\\footnotesize" in plain and "\\scriptsize" not in plain
+    assert ("\\scriptsize" in plain) == (columns == "paper")
+    assert_fits(pdflatex(plain, tmp_path))
     assert "\\begin{tabular}[t]{@{}r@{}}" in tex
     # Across the page (table*) the same cells still fit in \\footnotesize.
     assert ("\\scriptsize" in tex) == (columns == "paper")

@@ -468,8 +468,9 @@ WIDE_TABLE = 12
 # About how many characters of table text (cell text, plus 1.5 a column for the spacing) fit
 # across a column of a two-column paper, and across the page, in \footnotesize; a table
 # estimated wider is set in \scriptsize. Measured: servo_recipe's board (57 characters in 5
-# columns) ran 15 pt over the column in \footnotesize.
-COLUMN_CHARS = 58
+# columns) ran 15 pt over the column in \footnotesize, and the switching board's (55.5
+# characters in 5 columns, its cell names long and its groups two letters) 2 pt over.
+COLUMN_CHARS = 54
 PAGE_CHARS = 120
 
 
