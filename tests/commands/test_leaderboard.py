@@ -76,3 +76,36 @@ def test_missing_results_name_the_folder_and_the_command(
     assert error.startswith("vsbench: error: no results of suite 'toy' (profile smoke) in ")
     assert error.endswith(f"vsbench suite run toy --profile smoke --results {root}")
     assert "\n" not in error
+
+
+def test_show_prints_the_board_and_what_its_intervals_cover(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    store(tmp_path / "results")
+    argv = ["leaderboard", "show", "toy", "--profile", "smoke"]
+    assert main([*argv, "--results", str(tmp_path / "results")]) == 0
+    out = capsys.readouterr().out
+    assert "toy (profile smoke)" in out and "│ constant " in out and "0.0123" in out
+    # The footer, as the published boards carry it, without markdown's backticks.
+    assert "Profile smoke, 1 cell, vsbench" in out
+    assert "One training seed per row: the intervals cover" in out
+
+
+@pytest.mark.parametrize(("columns", "widest"), [(None, 140), ("60", 60)])
+def test_piped_show_is_page_wide_unless_columns_says(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    columns: str | None,
+    widest: int,
+) -> None:
+    store(tmp_path / "results")
+    if columns is None:
+        monkeypatch.delenv("COLUMNS", raising=False)
+    else:
+        monkeypatch.setenv("COLUMNS", columns)
+    argv = ["leaderboard", "show", "toy", "--profile", "smoke"]
+    assert main([*argv, "--results", str(tmp_path / "results")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    # The footer is one long line: it wraps at a word near the width.
+    assert widest - 20 < max(len(line) for line in lines) <= widest

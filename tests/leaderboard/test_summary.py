@@ -1,11 +1,13 @@
-"""The tables a suite run ends with: a value per metric, one table per scenario, nothing cut."""
+"""The terminal's tables: what a suite run ends with (a value per metric, one table per
+scenario) and `leaderboard show` (whole values, as many tables as the width needs); nothing cut."""
 
 from __future__ import annotations
 
+import pytest
 from rich.console import Console
 
 from vsbench.leaderboard import table
-from vsbench.leaderboard.publish import summary_tables
+from vsbench.leaderboard.publish import summary_tables, terminal_table
 from vsbench.suites.results import CellResult, MetricValue
 from vsbench.suites.runner import suite_files
 from vsbench.suites.spec import load_spec
@@ -68,3 +70,45 @@ def test_a_board_without_groups_is_one_table() -> None:
         "cnn_design (profile quick)"
     ]
     assert "…" not in text
+
+
+def with_intervals(board: table.Leaderboard) -> table.Leaderboard:
+    for row in board.rows:
+        for measured in filter(None, row.values.values()):
+            measured.ci_low, measured.ci_high = measured.value - 0.25, measured.value + 0.25
+    return board
+
+
+def shown_whole(board: table.Leaderboard, width: int) -> str:
+    console = Console(width=width, record=True)
+    console.print(terminal_table(board, width))
+    return console.export_text()
+
+
+@pytest.mark.parametrize("width", [80, 100, 140])
+def test_show_splits_a_wide_board_into_tables_that_fit_and_cuts_no_value(width: int) -> None:
+    board = with_intervals(board_of("switching"))
+    text = shown_whole(board, width)
+    lines = text.splitlines()
+    assert max(len(line) for line in lines) <= width
+    assert "…" not in text
+    titles = [line.strip() for line in lines if line.startswith("switching (")]
+    scenarios = ["proximal", "distal", "perturbed"]
+    assert [t for t in titles if not any(s in t for s in scenarios)] == []
+    assert all(any(scenario in t for t in titles) for scenario in scenarios)
+    # Every value keeps its spread on its line and its interval on the line under it.
+    value = board.number("proximal_pe", 2.01)
+    spread = board.number("proximal_pe", 0.005)
+    interval = f"[{board.number('proximal_pe', 1.76)}, {board.number('proximal_pe', 2.26)}]"
+    row = next(i for i, line in enumerate(lines) if line.startswith("│ lsd_only "))
+    assert f"{value} ± {spread}" in lines[row]
+    assert interval in lines[row + 1]
+
+
+def test_show_puts_more_columns_in_a_table_the_wider_the_terminal() -> None:
+    board = with_intervals(board_of("switching"))
+
+    def tables(width: int) -> int:
+        return sum(1 for line in shown_whole(board, width).splitlines() if "━┓" in line)
+
+    assert tables(80) > tables(140) > tables(400) == 3  # one per scenario, at last

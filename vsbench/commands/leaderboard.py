@@ -3,19 +3,29 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 from vsbench.errors import UsageError
+
+PIPED_WIDTH = 140
 
 
 def cmd_show(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from vsbench.leaderboard.publish import load_board, terminal_table
+    from vsbench.leaderboard.render import footer
 
     board = load_board(args.name, args.profile, args.results)
-    console = Console(width=max(Console().width, 140))
-    console.print(terminal_table(board))
+    console = Console()
+    # Piped output has no width of its own: a page-wide one rather than rich's 80, unless
+    # COLUMNS names one.
+    sized = console.is_terminal or os.environ.get("COLUMNS", "").isdigit()
+    width = console.width if sized else PIPED_WIDTH
+    console = Console(width=width, soft_wrap=False)
+    console.print(terminal_table(board, width))
+    console.print(footer(board).replace("`", ""), highlight=False)
     return 0
 
 

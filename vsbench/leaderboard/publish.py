@@ -139,57 +139,131 @@ def _fill_presentation(path: Path, data: dict) -> list[str]:
     return [f"{path} has no {fields}: taken from the suite spec {spec_file.name}"]
 
 
-def terminal_table(board: table.Leaderboard):  # -> rich.table.Table
+def column_runs(board: table.Leaderboard) -> list[tuple[str | None, list[str]]]:
+    """The board's columns in runs of one group (a scenario's) each, with the columns of no
+    group leading the first run; one run without a title where there are fewer than two
+    groups."""
+    from itertools import groupby
+
+    ungrouped = [key for key in board.columns if not board.metrics[key].group]
+    grouped = [key for key in board.columns if board.metrics[key].group]
+    runs: list[tuple[str | None, list[str]]] = [
+        (group, list(keys))
+        for group, keys in groupby(grouped, key=lambda key: board.metrics[key].group)
+    ]
+    if len(runs) < 2:
+        return [(None, list(board.columns))]
+    runs[0] = (runs[0][0], ungrouped + runs[0][1])
+    return runs
+
+
+def _title(board: table.Leaderboard, key: str, in_group: bool) -> str:
+    """A column's title; inside a scenario's table its short label, the scenario being the
+    table's title."""
+    metric = board.metrics[key]
+    if not (in_group and metric.group and metric.short):
+        return board.header(key)
+    unit = f" ({metric.unit})" if metric.unit else ""
+    return f"{metric.short}{unit} {table.ARROWS[metric.direction]}"
+
+
+def terminal_table(board: table.Leaderboard, width: int = 140):  # -> rich.console.Group
+    """The whole board for a terminal ``width`` characters wide: one table per scenario, and
+    a scenario's columns over as many tables as it takes for none to be cut or squeezed;
+    each value with its spread, its interval on a line of its own under it."""
+    from rich.console import Group
     from rich.table import Table
 
-    from vsbench.leaderboard.render import header_cells, lead_columns, lead_texts, row_texts
+    from vsbench.leaderboard.render import lead_columns, lead_texts
 
-    out = Table(title=f"{board.name} (profile {board.profile})", title_justify="left")
-    out.add_column("cell", no_wrap=True)
-    for name in lead_columns(board):
-        out.add_column(name, justify="center")
-    for _, title, is_paper in header_cells(board):
-        out.add_column(title, justify="right", style="dim" if is_paper else None)
-    for row in board.rows:
-        # An interval on a line of its own under its value keeps the columns narrow.
-        texts = [text.replace(" [", "\n[") for text in row_texts(board, row)]
-        out.add_row(row.cell, *lead_texts(board, row), *texts, style=_row_style(board, row))
-    return out
+    runs = column_runs(board)
+    lead = lead_columns(board)
+    lead_rows = [lead_texts(board, row) for row in board.rows]
+    # Each column costs its widest line, a space either side and a border.
+    lead_width = 1 + 3 + max([len("cell"), *(len(row.cell) for row in board.rows)])
+    for i, name in enumerate(lead):
+        lead_width += 3 + max([len(name), *(len(texts[i]) for texts in lead_rows)])
+    tables = []
+    for group, keys in runs:
+        columns = []  # (title, is_paper, a text per row)
+        for key in keys:
+            texts = [board.cell_text(row, key).replace(" [", "\n[") for row in board.rows]
+            columns.append((_title(board, key, group is not None), False, texts))
+            if board.has_paper(key):
+                paper = [board.number(key, row.paper.get(key)) for row in board.rows]
+                columns.append((f"{board.metrics[key].label} (paper)", True, paper))
+        chunks: list[list[tuple[str, bool, list[str]]]] = [[]]
+        used = lead_width
+        for column in columns:
+            if chunks[-1] and used + 3 + _least_width(column) > width:
+                chunks.append([])
+                used = lead_width
+            chunks[-1].append(column)
+            used += 3 + _least_width(column)
+        for part, chunk in enumerate(chunks, 1):
+            widths = _fitted_widths(chunk, width - lead_width)
+            title = f"{board.name} (profile {board.profile})" + (f": {group}" if group else "")
+            if len(chunks) > 1:
+                title += f" ({part}/{len(chunks)})"
+            out = Table(title=title, title_justify="left")
+            out.add_column("cell", no_wrap=True)
+            for name in lead:
+                out.add_column(name, justify="center")
+            for (header, is_paper, _), column_width in zip(chunk, widths, strict=True):
+                out.add_column(
+                    header,
+                    justify="right",
+                    style="dim" if is_paper else None,
+                    width=column_width,
+                )
+            for i, row in enumerate(board.rows):
+                texts = [column[2][i] for column in chunk]
+                out.add_row(row.cell, *lead_rows[i], *texts, style=_row_style(board, row))
+            tables.append(out)
+    return Group(*tables)
+
+
+def _least_width(column: tuple[str, bool, list[str]]) -> int:
+    """The narrowest a column can be with no value wrapped and no word of its title cut."""
+    title, _, texts = column
+    lines = [line for text in texts for line in text.splitlines()]
+    return max([len(word) for word in title.split()] + [len(line) for line in lines])
+
+
+def _fitted_widths(chunk: list[tuple[str, bool, list[str]]], room: int) -> list[int]:
+    """Each column's width in ``room`` characters (borders and padding included): its least
+    width, and what is left over shared a character at a time among the titles that wrap.
+    Rich left to itself shrinks values too when a table is wider than the console."""
+    widths = [_least_width(column) for column in chunk]
+    left = room - sum(3 + w for w in widths)
+    while left > 0:
+        short = [i for i, (title, _, _) in enumerate(chunk) if widths[i] < len(title)]
+        for i in short[:left]:
+            widths[i] += 1
+        left -= len(short[:left])
+        if not short:
+            break
+    return widths
 
 
 def summary_tables(board: table.Leaderboard):  # -> rich.console.Group
     """What the end of a suite run prints: each metric's value alone (no spread, interval or
     paper column), one table per group of columns (a scenario's) where there are several, so
     that a wide board fits a terminal; the columns without a group lead the first."""
-    from itertools import groupby
-
     from rich.console import Group
     from rich.table import Table
 
     from vsbench.leaderboard.render import lead_columns, lead_texts
 
-    ungrouped = [key for key in board.columns if not board.metrics[key].group]
-    grouped = [key for key in board.columns if board.metrics[key].group]
-    runs = [
-        (group, list(keys))
-        for group, keys in groupby(grouped, key=lambda key: board.metrics[key].group)
-    ]
-    if len(runs) < 2:  # one table: a single group needs no title of its own
-        runs = [(None, list(board.columns))]
-    else:
-        runs[0] = (runs[0][0], ungrouped + runs[0][1])
     tables = []
-    for group, keys in runs:
+    for group, keys in column_runs(board):
         title = f"{board.name} (profile {board.profile})" + (f": {group}" if group else "")
         out = Table(title=title, title_justify="left")
         out.add_column("cell", no_wrap=True)
         for name in lead_columns(board):
             out.add_column(name, justify="center")
         for key in keys:
-            metric = board.metrics[key]
-            label = metric.short if group and metric.group and metric.short else metric.label
-            unit = f" ({metric.unit})" if metric.unit else ""
-            out.add_column(f"{label}{unit} {table.ARROWS[metric.direction]}", justify="right")
+            out.add_column(_title(board, key, group is not None), justify="right")
         for row in board.rows:
             texts = [_value_text(board, row, key) for key in keys]
             out.add_row(row.cell, *lead_texts(board, row), *texts, style=_row_style(board, row))

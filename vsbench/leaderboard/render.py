@@ -63,7 +63,9 @@ def _short(commit: str) -> str:
     return commit[:12] + ("-dirty" if commit.endswith("-dirty") else "")
 
 
-def _footer(board: Leaderboard) -> str:
+def footer(board: Leaderboard) -> str:
+    """The line under a board: its profile, cells, versions and commits, what its intervals
+    cover and how its rows were ranked."""
     commits = sorted({r.provenance.get("git_commit") or "unknown" for r in board.rows})
     versions = sorted({str(r.provenance.get("versions", {}).get("vsbench")) for r in board.rows})
     source = f" Paper figures: {board.paper_source}." if board.paper_source else ""
@@ -79,7 +81,8 @@ def _footer(board: Leaderboard) -> str:
         )
     ranking = "".join(f" {note}" for note in (board.rules_note, board.ranking_note) if note)
     return (
-        f"Profile `{board.profile}`, {len(board.rows)} cells, vsbench {', '.join(versions)}, "
+        f"Profile `{board.profile}`, {len(board.rows)} cell{'s' * (len(board.rows) != 1)}, "
+        f"vsbench {', '.join(versions)}, "
         f"commit {', '.join(_short(c) for c in commits)}.{source}{seeds}{ranking}"
     )
 
@@ -179,7 +182,7 @@ def to_markdown(board: Leaderboard) -> str:
         name = f"**{row.cell}**" if board.ranked and board.in_best_group(row) else row.cell
         texts = [name, *lead_texts(board, row), *row_texts(board, row)]
         lines.append("| " + " | ".join(texts) + " |")
-    lines += ["", _footer(board), ""]
+    lines += ["", footer(board), ""]
     failed = [row for row in board.rows if row.status != "ok"]
     for row in failed:
         lines.append(f"- `{row.cell}` failed: {row.error}")
@@ -643,7 +646,7 @@ th[data-order="desc"]::after {{ content: " ▼"; }}
 </tbody></table>
 <h2>{html.escape(board.header(board.primary_metric))}</h2>
 {_bar_chart_svg(board)}
-<p>{html.escape(_footer(board))}</p>
+<p>{html.escape(footer(board))}</p>
 {_html_orderings(board)}<script>{HTML_SCRIPT}</script>
 </body></html>
 """
