@@ -185,21 +185,14 @@ def terminal_table(board: table.Leaderboard, width: int = 140):  # -> rich.conso
         lead_width += 3 + max([len(name), *(len(texts[i]) for texts in lead_rows)])
     tables = []
     for group, keys in runs:
-        columns = []  # (title, is_paper, a text per row)
+        columns: list[Column] = []
         for key in keys:
             texts = [board.cell_text(row, key).replace(" [", "\n[") for row in board.rows]
             columns.append((_title(board, key, group is not None), False, texts))
             if board.has_paper(key):
                 paper = [board.number(key, row.paper.get(key)) for row in board.rows]
                 columns.append((f"{board.metrics[key].label} (paper)", True, paper))
-        chunks: list[list[tuple[str, bool, list[str]]]] = [[]]
-        used = lead_width
-        for column in columns:
-            if chunks[-1] and used + 3 + _least_width(column) > width:
-                chunks.append([])
-                used = lead_width
-            chunks[-1].append(column)
-            used += 3 + _least_width(column)
+        chunks = _packed(columns, width - lead_width)
         for part, chunk in enumerate(chunks, 1):
             widths = _fitted_widths(chunk, width - lead_width)
             title = f"{board.name} (profile {board.profile})" + (f": {group}" if group else "")
@@ -223,14 +216,34 @@ def terminal_table(board: table.Leaderboard, width: int = 140):  # -> rich.conso
     return Group(*tables)
 
 
-def _least_width(column: tuple[str, bool, list[str]]) -> int:
+# A terminal table's metric column: its title, whether it holds the paper's figures, and its
+# text in each row.
+Column = tuple[str, bool, list[str]]
+
+
+def _packed(columns: list[Column], room: int) -> list[list[Column]]:
+    """``columns`` in order, as many to a table as fit in ``room`` characters at their least
+    widths (each column costs 3 more: a space either side and a border); at least one."""
+    chunks: list[list[Column]] = [[]]
+    used = 0
+    for column in columns:
+        need = 3 + _least_width(column)
+        if chunks[-1] and used + need > room:
+            chunks.append([])
+            used = 0
+        chunks[-1].append(column)
+        used += need
+    return chunks
+
+
+def _least_width(column: Column) -> int:
     """The narrowest a column can be with no value wrapped and no word of its title cut."""
     title, _, texts = column
     lines = [line for text in texts for line in text.splitlines()]
     return max([len(word) for word in title.split()] + [len(line) for line in lines])
 
 
-def _fitted_widths(chunk: list[tuple[str, bool, list[str]]], room: int) -> list[int]:
+def _fitted_widths(chunk: list[Column], room: int) -> list[int]:
     """Each column's width in ``room`` characters (borders and padding included): its least
     width, and what is left over shared a character at a time among the titles that wrap.
     Rich left to itself shrinks values too when a table is wider than the console."""
