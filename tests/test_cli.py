@@ -17,6 +17,15 @@ def run_cli(*args: str) -> subprocess.CompletedProcess:
     )
 
 
+def test_help_says_what_vsbench_is_without_docstring_markup(capsys) -> None:
+    with pytest.raises(SystemExit) as done:
+        main(["--help"])
+    assert done.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())  # as argparse wraps it at any width
+    assert "visual servoing" in text and "Start with: vsbench suite list" in text
+    assert "``" not in text
+
+
 def test_version(capsys):
     with pytest.raises(SystemExit) as done:
         main(["--version"])

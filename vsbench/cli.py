@@ -13,6 +13,11 @@ from vsbench import __version__
 from vsbench.errors import UsageError, VsbenchError
 from vsbench.interrupts import Interrupted, raise_on_signals
 
+DESCRIPTION = (
+    "Benchmark the CNNs that regress relative camera pose for visual servoing: train and "
+    "servo them in suites, and publish leaderboards. Start with: vsbench suite list"
+)
+
 # The command groups, in the order of ``vsbench --help``; each is a module of vsbench.commands.
 COMMAND_GROUPS = (
     "plugins",
@@ -41,7 +46,7 @@ Handler = Callable[[argparse.Namespace], int]
 
 
 def build_parser() -> Parser:
-    parser = Parser(prog="vsbench", description=__doc__)
+    parser = Parser(prog="vsbench", description=DESCRIPTION)
     parser.add_argument("--version", action="version", version=f"vsbench {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     # Each group only declares its arguments here; handlers import what they run.
