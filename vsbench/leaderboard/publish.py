@@ -174,7 +174,7 @@ def terminal_table(board: table.Leaderboard, width: int = 140):  # -> rich.conso
     from rich.console import Group
     from rich.table import Table
 
-    from vsbench.leaderboard.render import lead_columns, lead_texts
+    from vsbench.leaderboard.render import header_cells, lead_columns, lead_texts
 
     runs = column_runs(board)
     lead = lead_columns(board)
@@ -186,12 +186,15 @@ def terminal_table(board: table.Leaderboard, width: int = 140):  # -> rich.conso
     tables = []
     for group, keys in runs:
         columns: list[Column] = []
-        for key in keys:
-            texts = [board.cell_text(row, key).replace(" [", "\n[") for row in board.rows]
-            columns.append((_title(board, key, group is not None), False, texts))
-            if board.has_paper(key):
-                paper = [board.number(key, row.paper.get(key)) for row in board.rows]
-                columns.append((f"{board.metrics[key].label} (paper)", True, paper))
+        for key, title, is_paper in header_cells(board):
+            if key not in keys:
+                continue
+            if is_paper:
+                texts = [board.number(key, row.paper.get(key)) for row in board.rows]
+            else:
+                title = _title(board, key, group is not None)
+                texts = [board.cell_text(row, key).replace(" [", "\n[") for row in board.rows]
+            columns.append((title, is_paper, texts))
         chunks = _packed(columns, width - lead_width)
         for part, chunk in enumerate(chunks, 1):
             widths = _fitted_widths(chunk, width - lead_width)
