@@ -39,7 +39,7 @@ def board_of(name: str) -> table.Leaderboard:
 
 def shown(board: table.Leaderboard, width: int) -> str:
     console = Console(width=width, record=True)
-    console.print(summary_tables(board))
+    console.print(summary_tables(board, width))
     return console.export_text()
 
 
@@ -62,6 +62,25 @@ def test_a_wide_board_prints_a_table_per_scenario_with_every_value_whole() -> No
     assert f" {board.number('proximal_pe', 2.01)} │" in row
     last = next(line for line in text.splitlines() if line.startswith("│ cnn_dvs_128 "))
     assert "failed" in last
+
+
+def test_the_run_summary_on_a_narrow_terminal_splits_a_scenario_rather_than_cut_it() -> None:
+    board = board_of("switching")
+    text = shown(board, 80)
+    lines = text.splitlines()
+    assert max(len(line) for line in lines) <= 80
+    assert "…" not in text
+    titles = [line.strip() for line in lines if line.startswith("switching (")]
+    assert "switching (profile quick): proximal (1/2)" in titles
+    assert len(titles) > 3
+    # Every proximal value of lsd_only is in one of its rows: 2 + 0.01 × the column's index
+    # among the suite's columns (those the fixture gives values).
+    columns = load_spec(suite_files()["switching"][0]).columns
+    keys = [key for key in columns if board.metrics[key].group == "proximal"]
+    assert len(keys) == 5
+    rows = " ".join(line for line in lines if line.startswith("│ lsd_only "))
+    for key in keys:
+        assert f" {board.number(key, 2 + 0.01 * columns.index(key))} │" in rows, key
 
 
 def test_a_board_without_groups_is_one_table() -> None:

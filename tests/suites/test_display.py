@@ -127,8 +127,30 @@ def test_the_finished_line_gives_the_estimate_and_the_eta(clock, capsys):
     clock.now += 130
     shown.finished("a", "ok")
     assert capsys.readouterr().err.splitlines()[-1] == (
-        "[a] ok in 130 s, estimated 100 s (1/2); eta 0:02:03"
+        "[a] ok in 130 s, estimated 100 s; training 130 s, estimated 100 s (1/2); eta 0:02:03"
     )
+
+
+def test_the_finished_line_sets_the_training_beside_its_share_of_the_estimate(clock, capsys):
+    shown = plain(3)
+    shown.set_estimate(
+        RunEstimate(
+            {"a": CellEstimate(60, 40), "oracle": CellEstimate(0, 50), "b": CellEstimate(1)}, {}
+        )
+    )
+    shown.stage("a", "train")
+    clock.now += 90
+    shown.stage("a", "servo proximal")
+    clock.now += 30
+    shown.stage("a", "servo distal")
+    clock.now += 10
+    shown.finished("a", "ok")
+    shown.stage("oracle", "servo proximal")  # trains nothing: no training clause
+    clock.now += 50
+    shown.finished("oracle", "ok")
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[3].startswith("[a] ok in 130 s, estimated 100 s; training 90 s, estimated 60 s (")
+    assert lines[5].startswith("[oracle] ok in 50 s, estimated 50 s (2/3)")
 
 
 def test_the_terminal_rows_show_the_cell_progress_and_drop_the_finished_data(clock):

@@ -11,20 +11,24 @@ from vsbench.errors import UsageError
 PIPED_WIDTH = 140
 
 
-def cmd_show(args: argparse.Namespace) -> int:
+def board_console():  # -> rich.console.Console
+    """A console for a board's tables: the terminal's width, or ``PIPED_WIDTH`` where the
+    output has no width of its own (a pipe, a log file) rather than rich's 80, unless COLUMNS
+    names one."""
     from rich.console import Console
 
+    console = Console()
+    sized = console.is_terminal or os.environ.get("COLUMNS", "").isdigit()
+    return Console(width=console.width if sized else PIPED_WIDTH, soft_wrap=False)
+
+
+def cmd_show(args: argparse.Namespace) -> int:
     from vsbench.leaderboard.publish import load_board, terminal_table
     from vsbench.leaderboard.render import footer
 
     board = load_board(args.name, args.profile, args.results)
-    console = Console()
-    # Piped output has no width of its own: a page-wide one rather than rich's 80, unless
-    # COLUMNS names one.
-    sized = console.is_terminal or os.environ.get("COLUMNS", "").isdigit()
-    width = console.width if sized else PIPED_WIDTH
-    console = Console(width=width, soft_wrap=False)
-    console.print(terminal_table(board, width))
+    console = board_console()
+    console.print(terminal_table(board, console.width))
     console.print(footer(board).replace("`", ""), highlight=False)
     return 0
 

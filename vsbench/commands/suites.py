@@ -10,8 +10,7 @@ from vsbench.commands.arguments import positive_int
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from rich.console import Console
-
+    from vsbench.commands.leaderboard import board_console
     from vsbench.errors import UsageError
     from vsbench.leaderboard import table
     from vsbench.leaderboard.publish import summary_tables
@@ -40,8 +39,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         seeds=args.seeds,
     )
     board = table.build(outcome.spec, outcome.profile.name, outcome.results)
-    console = Console(width=max(Console().width, 140))
-    console.print(summary_tables(board))
+    console = board_console()
+    console.print(summary_tables(board, console.width))
     ran = len(outcome.results) - len(outcome.reused)
     results = "" if args.results is None else f" --results {args.results}"
     print(

@@ -167,10 +167,13 @@ def _title(board: table.Leaderboard, key: str, in_group: bool) -> str:
     return f"{metric.short}{unit} {table.ARROWS[metric.direction]}"
 
 
-def terminal_table(board: table.Leaderboard, width: int = 140):  # -> rich.console.Group
+def terminal_table(
+    board: table.Leaderboard, width: int = 140, values_only: bool = False
+):  # -> rich.console.Group
     """The whole board for a terminal ``width`` characters wide: one table per scenario, and
     a scenario's columns over as many tables as it takes for none to be cut or squeezed;
-    each value with its spread, its interval on a line of its own under it."""
+    each value with its spread, its interval on a line of its own under it (``values_only``:
+    each metric's value alone, without the paper's columns)."""
     from rich.console import Group
     from rich.table import Table
 
@@ -189,8 +192,13 @@ def terminal_table(board: table.Leaderboard, width: int = 140):  # -> rich.conso
         for key, title, is_paper in header_cells(board):
             if key not in keys:
                 continue
+            if is_paper and values_only:
+                continue
             if is_paper:
                 texts = [board.number(key, row.paper.get(key)) for row in board.rows]
+            elif values_only:
+                title = _title(board, key, group is not None)
+                texts = [_value_text(board, row, key) for row in board.rows]
             else:
                 title = _title(board, key, group is not None)
                 texts = [board.cell_text(row, key).replace(" [", "\n[") for row in board.rows]
@@ -262,29 +270,10 @@ def _fitted_widths(chunk: list[Column], room: int) -> list[int]:
     return widths
 
 
-def summary_tables(board: table.Leaderboard):  # -> rich.console.Group
-    """What the end of a suite run prints: each metric's value alone (no spread, interval or
-    paper column), one table per group of columns (a scenario's) where there are several, so
-    that a wide board fits a terminal; the columns without a group lead the first."""
-    from rich.console import Group
-    from rich.table import Table
-
-    from vsbench.leaderboard.render import lead_columns, lead_texts
-
-    tables = []
-    for group, keys in column_runs(board):
-        title = f"{board.name} (profile {board.profile})" + (f": {group}" if group else "")
-        out = Table(title=title, title_justify="left")
-        out.add_column("cell", no_wrap=True)
-        for name in lead_columns(board):
-            out.add_column(name, justify="center")
-        for key in keys:
-            out.add_column(_title(board, key, group is not None), justify="right")
-        for row in board.rows:
-            texts = [_value_text(board, row, key) for key in keys]
-            out.add_row(row.cell, *lead_texts(board, row), *texts, style=_row_style(board, row))
-        tables.append(out)
-    return Group(*tables)
+def summary_tables(board: table.Leaderboard, width: int = 140):  # -> rich.console.Group
+    """What the end of a suite run prints: ``terminal_table`` with each metric's value alone
+    (no spread, interval or paper column)."""
+    return terminal_table(board, width, values_only=True)
 
 
 def _row_style(board: table.Leaderboard, row: table.Row) -> str | None:

@@ -32,6 +32,7 @@ if TYPE_CHECKING:
     from vsbench.suites.estimate import RunEstimate
 
 DATA = "data"  # the pseudo-cell that prepares the suite's datasets
+TRAIN = "train"  # the stage in which a cell trains its networks
 # Seconds of "the estimate was right" blended into the actual/estimated ratio, so that one short
 # cell (the constant baseline takes a fraction of a second) does not rescale the whole run.
 PRIOR_S = 30.0
@@ -47,6 +48,7 @@ class _Running:
     task: TaskID | None = None
     progress: TrainProgress | None = None
     printed: float = 0.0  # when its last plain progress line was printed
+    trained_s: float = 0.0  # seconds in its ``train`` stage, once that stage ended
 
 
 class _Detail(ProgressColumn):
@@ -141,6 +143,8 @@ class Display:
             task = self.bar.add_task(f"  {cell}", total=None)
             self.running[cell] = _Running(stage, now, now, task, printed=now)
         else:
+            if state.stage == TRAIN:
+                state.trained_s += now - state.stage_started
             state.stage, state.stage_started, state.progress, state.printed = stage, now, None, now
             if state.task is not None:
                 self.bar.update(state.task, total=None, completed=0)
@@ -186,12 +190,25 @@ class Display:
             if estimated is not None:
                 self.estimated_s += estimated
                 how += f", estimated {estimated:.0f} s"
+            how += self._training_clause(cell, state, now)
         self.bar.update(self.task, completed=self.done)
         left = self.remaining_s() if self.done < self.total else None
         eta = f"; eta {clock(left)}" if left is not None else ""
         self._line(f"[{cell}] {how} ({self.done}/{self.total}){eta}")
         if self.terminal:
             self.console.print(f"  {cell}: {how}", highlight=False)
+
+    def _training_clause(self, cell: str, state: _Running | None, now: float) -> str:
+        """``; training 410 s, estimated 380 s`` for a cell that trained: the time of its
+        ``train`` stage beside the part of its estimate up to the end of its training, so a
+        cell's line says whether the training or what came after it was mispriced."""
+        if state is None:
+            return ""
+        trained = state.trained_s + (now - state.stage_started if state.stage == TRAIN else 0.0)
+        estimate = self.estimate.cells.get(cell) if self.estimate is not None else None
+        if estimate is None or not estimate.train_s or not trained:
+            return ""
+        return f"; training {trained:.0f} s, estimated {estimate.train_s:.0f} s"
 
     def _dataset_done(self, state: _Running, now: float) -> None:
         """The data stage's dataset is ready: one more measure of how the estimate is going,
