@@ -54,6 +54,18 @@ def test_bad_input_exits_2_with_one_line(args, expected):
     assert expected in lines[0]
 
 
+def test_a_bad_flag_value_names_the_flag_once(capsys):
+    assert main(["suite", "run", "smoke", "--seeds", "0"]) == 2
+    error = capsys.readouterr().err.strip()
+    assert error == (
+        "vsbench: error: vsbench suite run: --seeds must be a positive integer, got '0' "
+        "(see vsbench suite run --help)"
+    )
+    # argparse's own messages keep their "argument" prefix: the flag is named once there.
+    assert main(["suite", "run", "smoke", "--jobs"]) == 2
+    assert "argument --jobs: expected one argument" in capsys.readouterr().err
+
+
 def test_missing_command_exits_2(capsys):
     assert main([]) == 2
     assert "required: COMMAND" in capsys.readouterr().err

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import signal
 import sys
 from collections.abc import Callable, Sequence
@@ -39,6 +40,10 @@ class Parser(argparse.ArgumentParser):
     """An argument parser whose errors are one line and exit with code 2."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
+        # argparse says "argument --seeds: --seeds must be ...": the flag once is enough.
+        flag = re.match(r"argument (\S+): (\S+) ", message)
+        if flag is not None and flag.group(1) == flag.group(2):
+            message = message[len("argument ") + len(flag.group(1)) + 2 :]
         raise UsageError(f"{self.prog}: {message} (see {self.prog} --help)")
 
 
