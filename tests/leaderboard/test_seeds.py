@@ -117,7 +117,11 @@ def test_the_best_group_is_marked_in_every_format_and_survives_json() -> None:
     assert "| **good** | 2 | a |" in markdown and "| poor | 2 | b |" in markdown
     assert "two-level bootstrap over seeds and episodes" in markdown
     assert "<strong>good</strong>" in to_html(board)
-    assert r"\textbf{good} & 2 & a &" in to_latex(board)
+    latex = to_latex(board)
+    assert r"\textbf{good} & 2 & a &" in latex
+    # The seed count's column has a one-letter title, which the caption explains.
+    assert "\nCell & $n$ & Group &" in latex
+    assert "$n$: the row's training seeds, its values their mean." in latex
     header = to_csv(board).splitlines()[0].split(",")
     assert header[:4] == ["cell", "status", "seeds", "group"]
     again = table.from_json(json.loads(to_json(board)))
@@ -134,6 +138,8 @@ def test_a_one_seed_board_says_its_intervals_cover_episodes_only() -> None:
     assert "seeds" not in markdown.splitlines()[4]  # the header row: no seeds column
     assert "One training seed per row: the intervals cover the sampling of episodes" in markdown
     assert {row.cell: row.group for row in board.rows} == {"good": "a", "poor": "b"}
+    latex = to_latex(board)
+    assert "\nCell & Group &" in latex and "$n$" not in latex
 
 
 def test_a_failed_seed_is_left_out_and_named() -> None:

@@ -475,6 +475,7 @@ WIDE_TABLE = 12
 # characters in 5 columns, its cell names long and its groups two letters) 2 pt over.
 COLUMN_CHARS = 54
 PAGE_CHARS = 120
+LATEX_LEAD_TITLES = {"seeds": "$n$"}
 
 
 def _estimated_chars(widths: list[list[int]]) -> float:
@@ -491,7 +492,9 @@ def to_latex(board: Leaderboard, columns: str = "paper") -> str:
     across both. Metrics with a ``group`` share a header over their ``short`` labels. Where
     the paper reports figures for the columns shown, its rows follow ours, below a rule."""
     keys = board.columns_for_latex(columns)
-    lead = [name.capitalize() for name in lead_columns(board)]
+    # The seed count's column is one digit wide: a one-letter title, explained in the caption,
+    # keeps the switching board's 3-seed table inside a column.
+    lead = [LATEX_LEAD_TITLES.get(name, name.capitalize()) for name in lead_columns(board)]
     environment = "table*" if columns == "all" else "table"
     wide = len(keys) > WIDE_TABLE
     body, printed = [], []
@@ -512,6 +515,9 @@ def to_latex(board: Leaderboard, columns: str = "paper") -> str:
     name = latex_text(board.name, "leaderboard name")
     paper_rows = [r for r in board.rows if any(r.paper.get(key) is not None for key in keys)]
     caption = f"{name}, measured with vsbench (profile {latex_text(board.profile, 'profile')})."
+    if "seeds" in lead_columns(board):
+        seeds = LATEX_LEAD_TITLES["seeds"]
+        caption += rf" {seeds}: the row's training seeds, its values their mean."
     if paper_rows:
         source = latex_text(board.paper_source, f"leaderboard {board.name}, paper_source")
         caption += r" Under \emph{Paper}: the figures the paper reports" + (
