@@ -41,9 +41,7 @@ class Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> None:  # type: ignore[override]
         # argparse says "argument --seeds: --seeds must be ...": the flag once is enough.
-        flag = re.match(r"argument (\S+): (\S+) ", message)
-        if flag is not None and flag.group(1) == flag.group(2):
-            message = message[len("argument ") + len(flag.group(1)) + 2 :]
+        message = re.sub(r"^argument (\S+): (?=\1 )", "", message)
         raise UsageError(f"{self.prog}: {message} (see {self.prog} --help)")
 
 

@@ -192,16 +192,18 @@ def terminal_table(
         for key, title, is_paper in header_cells(board):
             if key not in keys:
                 continue
-            if is_paper and values_only:
-                continue
             if is_paper:
+                if values_only:
+                    continue
                 texts = [board.number(key, row.paper.get(key)) for row in board.rows]
-            elif values_only:
-                title = _title(board, key, group is not None)
-                texts = [_value_text(board, row, key) for row in board.rows]
             else:
                 title = _title(board, key, group is not None)
-                texts = [board.cell_text(row, key).replace(" [", "\n[") for row in board.rows]
+                texts = [
+                    _value_text(board, row, key)
+                    if values_only
+                    else board.cell_text(row, key).replace(" [", "\n[")
+                    for row in board.rows
+                ]
             columns.append((title, is_paper, texts))
         chunks = _packed(columns, width - lead_width)
         for part, chunk in enumerate(chunks, 1):
