@@ -9,8 +9,10 @@ import re
 import signal
 import sys
 from collections.abc import Callable, Sequence
+from typing import NoReturn
 
 from vsbench import __version__
+from vsbench.allocator import restart_with_tuned_malloc
 from vsbench.errors import UsageError, VsbenchError
 from vsbench.interrupts import Interrupted, raise_on_signals
 
@@ -99,5 +101,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
 
 
-if __name__ == "__main__":
+def run() -> NoReturn:
+    """The ``vsbench`` console command: ``main`` in a process that started with vsbench's
+    malloc settings (vsbench.allocator), re-executed once to get them where it lacks them."""
+    restart_with_tuned_malloc()
     sys.exit(main())
+
+
+if __name__ == "__main__":
+    run()

@@ -69,6 +69,7 @@ COMPUTING: frozenset[str] = frozenset(
 ORCHESTRATING: frozenset[str] = frozenset(
     {
         "vsbench",
+        "vsbench.allocator",
         "vsbench.api",  # re-exports only: the modules it names are followed instead
         "vsbench.atomic",
         "vsbench.cli",

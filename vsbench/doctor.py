@@ -7,7 +7,7 @@ import subprocess
 import sys
 from dataclasses import dataclass
 
-from vsbench import hardware
+from vsbench import allocator, hardware
 
 # Renders one lit box; run in a child process because a broken GL driver can crash Python.
 RENDER_PROBE = """
@@ -194,6 +194,10 @@ def check_plugins() -> Check:
     return Check("plugins", "ok", f"{len(names)} loaded: {', '.join(names)}")
 
 
+def check_allocator() -> Check:
+    return Check("malloc", "ok", allocator.describe(os.environ, allocator.runs_on_glibc()))
+
+
 def run_checks() -> list[Check]:
     """Every check, in the order they are printed."""
     plugins = check_plugins()
@@ -202,6 +206,7 @@ def run_checks() -> list[Check]:
         check_rendering(),
         check_robosuite(),
         check_opencv(),
+        check_allocator(),
         plugins,
         *(check_weights() if plugins.status == "ok" else []),
     ]
