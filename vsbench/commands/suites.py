@@ -9,6 +9,15 @@ from pathlib import Path
 from vsbench.commands.arguments import positive_int
 
 
+def shown_path(path: Path) -> str:
+    """``path`` with ``~`` for the home folder, as a shell takes it back: shorter, and a pasted
+    transcript carries no user name."""
+    try:
+        return str(Path("~") / path.resolve().relative_to(Path.home().resolve()))
+    except ValueError:
+        return str(path)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from vsbench.commands.leaderboard import board_console
     from vsbench.errors import UsageError
@@ -45,7 +54,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     results = "" if args.results is None else f" --results {args.results}"
     print(
         f"{len(outcome.results)} cells ({ran} ran, {len(outcome.reused)} cached) in "
-        f"{outcome.wall_time_s:.1f} s; results in {outcome.results_folder}\n"
+        f"{outcome.wall_time_s:.1f} s; results in {shown_path(outcome.results_folder)}\n"
         f"publish with: vsbench leaderboard publish {outcome.spec.name} "
         f"--profile {outcome.profile.name}{results}"
     )
