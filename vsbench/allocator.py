@@ -4,7 +4,7 @@ glibc's malloc serves each allocation above its mmap threshold (128 KiB, rising 
 most 32 MiB) with a fresh ``mmap`` and unmaps it on ``free``, and it hands a heap's free top
 back to the kernel once that passes its trim threshold. A training step allocates and frees
 tens of MiB of activations, so each step faults all their pages in again: on a 2-core virtual
-machine that was a fifth to a third of the CPU spent in the kernel. With both thresholds at
+machine that was an eighth to a fifth of the CPU spent in the kernel. With both thresholds at
 1 GiB, freed memory stays in the process and the next step reuses it
 (benchmarks/bench_allocator.py measures both ways). glibc reads these settings only when a
 process starts, so the command re-executes itself once with them in ``GLIBC_TUNABLES``. Results
