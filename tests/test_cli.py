@@ -1,4 +1,5 @@
 import json
+import os
 import subprocess
 import sys
 import types
@@ -7,13 +8,14 @@ from pathlib import Path
 import pytest
 
 from vsbench import __version__, hookimpl
+from vsbench.allocator import OPT_OUT, TUNABLES, runs_on_glibc
 from vsbench.cli import main
 from vsbench.models.backbone import Backbone
 
 
-def run_cli(*args: str) -> subprocess.CompletedProcess:
+def run_cli(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [sys.executable, "-m", "vsbench.cli", *args], capture_output=True, text=True
+        [sys.executable, "-m", "vsbench.cli", *args], capture_output=True, text=True, env=env
     )
 
 
@@ -114,12 +116,18 @@ def test_plugins_show_prints_doc_and_parameters(add_plugin, capsys):
     assert [p["name"] for p in info["parameters"]] == ["width", "depth"]
 
 
-def test_doctor_reports_a_working_offscreen_renderer():
-    done = run_cli("doctor", "--json")
+def test_doctor_reports_a_working_offscreen_renderer_and_the_commands_malloc_settings():
+    # Without malloc settings of its own, the command restarts itself with vsbench's.
+    env = {k: v for k, v in os.environ.items() if k not in ("GLIBC_TUNABLES", OPT_OUT)}
+    done = run_cli("doctor", "--json", env=env)
     checks = {check["name"]: check for check in json.loads(done.stdout)}
     assert checks["rendering"]["status"] == "ok", checks["rendering"]["detail"]
     assert checks["torch"]["status"] == "ok"
     assert checks["robosuite"]["status"] in {"ok", "warn"}
+    if runs_on_glibc():
+        assert TUNABLES in checks["malloc"]["detail"]
+    else:
+        assert checks["malloc"]["detail"].startswith("not glibc")
     assert done.returncode == 0
 
 
