@@ -32,12 +32,16 @@ def runs_on_glibc() -> bool:
         return False
 
 
+def opted_out(environ: Mapping[str, str]) -> bool:
+    return environ.get(OPT_OUT, "") not in ("", "0")
+
+
 def tuned_environment(environ: Mapping[str, str], glibc: bool) -> dict[str, str] | None:
     """``environ`` with vsbench's malloc settings added to ``GLIBC_TUNABLES``, or None where
     the process should keep what it has: not glibc, opted out, or malloc already set (by the
     user, or by this function before the re-execution)."""
     current = environ.get("GLIBC_TUNABLES", "")
-    if not glibc or environ.get(OPT_OUT, "") not in ("", "0") or "glibc.malloc." in current:
+    if not glibc or opted_out(environ) or "glibc.malloc." in current:
         return None
     tuned = dict(environ)
     tuned["GLIBC_TUNABLES"] = f"{current}:{TUNABLES}" if current else TUNABLES
@@ -53,7 +57,7 @@ def describe(environ: Mapping[str, str], glibc: bool) -> str:
         return f"glibc malloc keeps freed memory for reuse (GLIBC_TUNABLES={TUNABLES})"
     if "glibc.malloc." in current:
         return f"glibc malloc as GLIBC_TUNABLES sets it: {current}"
-    if environ.get(OPT_OUT, "") not in ("", "0"):
+    if opted_out(environ):
         return f"glibc malloc defaults ({OPT_OUT} is set)"
     return "glibc malloc defaults (this process did not start through the vsbench command)"
 
