@@ -203,6 +203,37 @@ def test_killed_run_keeps_finished_cells_and_resumes(env, tmp_path, smoke_comman
     assert [r.status for r in resumed.results] == ["ok", "ok"]
 
 
+def test_a_results_folder_carried_to_another_cache_resumes_the_run(env, tmp_path, monkeypatch):
+    from vsbench.suites import cache_store
+
+    text = ONE_BATCH.replace("name: tiny", "name: carried")
+    suite = write_suite(tmp_path, text, "carried")
+    carried = tmp_path / "results"
+    first = run_suite(str(suite), "smoke", results_root=carried, estimate=False)
+    assert first.reused == []
+    folder = carried / "carried" / "smoke"
+    stored = [read_result(folder / f"{r.cell}.json").model_dump(mode="json") for r in first.results]
+    # Another machine: an empty cache, the results folder copied over.
+    monkeypatch.setenv("VSBENCH_HOME", str(tmp_path / "elsewhere"))
+    again = run_suite(str(suite), "smoke", results_root=carried, estimate=False)
+    assert again.reused == ["constant", "ours_resnet18"]
+    assert [r.model_dump(mode="json") for r in again.results] == stored
+    cells = [entry for entry in cache_store.entries() if entry.kind == "cell"]
+    assert sorted(entry.key for entry in cells) == sorted(r.cache_key for r in first.results)
+    # Its run folder stayed behind, and verify does not count that against it.
+    assert not (cells[1].path / "run").exists() and not (cells[0].path / "run").exists()
+    assert [cache_store.verify(entry) for entry in cells] == [[], []]
+    # A row whose spec changed since is not taken from the folder: it trains again, and the
+    # cache holds no entry for its old result.
+    monkeypatch.setenv("VSBENCH_HOME", str(tmp_path / "third"))
+    changed = write_suite(tmp_path, text.replace("epochs: 1,", "epochs: 2,"), "carried")
+    third = run_suite(str(changed), "smoke", results_root=carried, estimate=False)
+    assert third.reused == ["constant"]
+    assert third.results[1].metrics["train_samples"].value == 32.0  # two epochs of 16 pairs
+    held = sorted(entry.key for entry in cache_store.entries() if entry.kind == "cell")
+    assert held == sorted(r.cache_key for r in third.results)
+
+
 def test_jobs_run_cells_in_processes(env, tmp_path):
     suite = write_suite(tmp_path, ONE_BATCH.replace("name: tiny", "name: parallel"), "parallel")
     outcome = run_suite(str(suite), "smoke", jobs=2)

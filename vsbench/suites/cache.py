@@ -8,7 +8,19 @@ from pathlib import Path
 from vsbench.data.cache import content_key, exclusive, home, in_use
 from vsbench.errors import UsageError
 
-__all__ = ["cells_dir", "content_key", "ensure_writable", "exclusive", "home", "in_use"]
+__all__ = [
+    "ADOPTED_FILE",
+    "cells_dir",
+    "content_key",
+    "ensure_writable",
+    "exclusive",
+    "home",
+    "in_use",
+]
+
+# Beside a cell's result that a run took from a results folder, which carries no run folder
+# (``vsbench.suites.runner.adopt_stored_results``).
+ADOPTED_FILE = "adopted.json"
 
 
 def cells_dir() -> Path:

@@ -316,6 +316,7 @@ def verify(entry: CacheEntry) -> list[str]:
     """What is wrong with one entry: missing files, checkpoints that do not load, hashes that
     do not match."""
     from vsbench.data import format as fmt
+    from vsbench.suites import cache
 
     if entry.state == PARTIAL:
         return []  # nothing that counts as done: a run redoes it
@@ -335,11 +336,14 @@ def verify(entry: CacheEntry) -> list[str]:
             problems.append(
                 f"{entry.path}: result.json records key {result['cache_key']}, not {entry.key}"
             )
+        # A result taken from a results folder (``vsbench.suites.runner.adopt_stored_results``)
+        # came without the run folder and artifact it names.
+        adopted = (entry.path / cache.ADOPTED_FILE).is_file()
         run = (result.get("provenance") or {}).get("run")
-        if run and not (home() / run).exists():
+        if run and not adopted and not (home() / run).exists():
             problems.append(f"{home() / run}: missing (the cell's run folder)")
         artifact = (result.get("provenance") or {}).get("artifact")
-        if artifact and not Path(artifact).exists():
+        if artifact and not adopted and not Path(artifact).exists():
             problems.append(f"{artifact}: missing (the cell's method artifact)")
         problems += _checkpoints_load(entry.path)
     return problems

@@ -18,7 +18,7 @@ from vsbench.profiles import Profile, get_profile
 from vsbench.suites import cache
 from vsbench.suites.results import CellResult, read_result, write_result
 from vsbench.suites.spec import CellSpec, SeedRun, SuiteSpec, load_spec
-from vsbench.suites.work import plan_work
+from vsbench.suites.work import RunWork, plan_work
 
 if TYPE_CHECKING:
     from vsbench.training.progress import TrainProgress
@@ -262,6 +262,37 @@ def results_folder(root: Path, suite: str, profile: str) -> Path:
     return root / suite / profile
 
 
+def adopt_stored_results(folder: Path, work: RunWork) -> list[str]:
+    """Copy into the cache every finished result in the results folder that the cache lacks
+    and whose recorded identity is its run's current one; the labels copied.
+
+    So a results folder carried from another machine (a cluster's, a colleague's) resumes the
+    run here. A result keeps the key it was computed under, which holds its data's bytes: where
+    this machine renders other bytes, its runs' keys differ and they run again.
+    """
+    adopted = []
+    for item in work.runs:
+        stored = folder / f"{item.label}.json"
+        if not stored.is_file():
+            continue
+        try:
+            result = read_result(stored)
+        except UsageError:
+            continue  # not a result: the run writes its own over it
+        if result.status != "ok" or not result.cache_key or result.identity != item.identity:
+            continue
+        cell_folder = cache.cells_dir() / result.cache_key
+        if (cell_folder / "result.json").exists():
+            continue
+        cell_folder.mkdir(parents=True, exist_ok=True)
+        write_json_atomic(
+            cell_folder / cache.ADOPTED_FILE, {"from": stored.name, "at": provenance.now()}
+        )
+        write_result(cell_folder / "result.json", result)
+        adopted.append(item.label)
+    return adopted
+
+
 def run_suite(
     target: str,
     profile_name: str = "quick",
@@ -343,6 +374,12 @@ def run_suite(
             display.progress(cell_id, stage)
 
     with cache.in_use(), display, _naming_interrupts(running):
+        adopted = adopt_stored_results(folder, work)
+        if adopted:
+            display.note(
+                f"vsbench: {len(adopted)} finished cell{'s' * (len(adopted) != 1)} taken into "
+                "the cache from the results folder"
+            )
         if estimate:
             from vsbench.suites.estimate import estimate_run
 
