@@ -142,6 +142,40 @@ def test_a_one_seed_board_says_its_intervals_cover_episodes_only() -> None:
     assert "\nCell & Group &" in latex and "$n$" not in latex
 
 
+def test_a_board_names_the_machine_and_commit_of_every_seed() -> None:
+    from vsbench.leaderboard.table import from_json
+
+    epyc = {"cpu": "AMD EPYC", "cpu_count": 2, "cpu_fast_bf16": False, "gpus": []}
+    xeon = {"cpu": "Intel Xeon", "cpu_count": 2, "cpu_fast_bf16": True, "gpus": []}
+    h100 = {"cpu": "Intel Xeon", "cpu_count": 16, "gpus": ["NVIDIA H100"]}
+    good = trained("good", [0.03, 0.031, 0.032])
+    machines = [(epyc, "aaaa1111"), (xeon, "bbbb2222"), (epyc, "aaaa1111")]
+    good = [
+        r.model_copy(update={"hardware": hw, "git_commit": commit, "cache_key": f"k{r.seed_index}"})
+        for r, (hw, commit) in zip(good, machines, strict=True)
+    ]
+    poor = [r.model_copy(update={"hardware": h100}) for r in trained("poor", [0.07], seed=4)]
+    board = board_of([*good, *poor])
+    recorded = board.rows[0].provenance["trainings"]
+    assert [(t["seed_index"], t["cache_key"], t["git_commit"]) for t in recorded] == [
+        (0, "k0", "aaaa1111"),
+        (1, "k1", "bbbb2222"),
+        (2, "k2", "aaaa1111"),
+    ]
+    assert "trainings" not in board.rows[1].provenance  # one seed: its provenance is its own
+    sentence = (
+        "Computed on AMD EPYC (2 CPUs, no bf16) for 2 runs, Intel Xeon (2 CPUs, bf16) for 1 run "
+        "and Intel Xeon (16 CPUs, NVIDIA H100, no bf16) for 1 run."
+    )
+    markdown = to_markdown(board)
+    assert sentence in markdown
+    assert "commit aaaa1111, bbbb2222, unknown." in markdown
+    assert sentence in to_markdown(from_json(json.loads(to_json(board))))
+    # A board published before each training was kept knows the first one's machine alone.
+    del board.rows[0].provenance["trainings"]
+    assert "for 1 run; the machines of 2 other runs are not recorded." in to_markdown(board)
+
+
 def test_a_failed_seed_is_left_out_and_named() -> None:
     results = trained("good", [0.03, 0.031, 0.032])
     failed = results[1].model_copy(update={"status": "failed", "error": "RuntimeError: nan"})

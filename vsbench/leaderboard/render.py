@@ -9,9 +9,10 @@ import itertools
 import json
 import re
 import unicodedata
+from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from vsbench.errors import UsageError
 from vsbench.leaderboard import (
@@ -63,10 +64,46 @@ def _short(commit: str) -> str:
     return commit[:12] + ("-dirty" if commit.endswith("-dirty") else "")
 
 
+def trainings(row: Row) -> list[dict[str, Any]]:
+    """The provenance of each training a row's values come from that its board recorded (a
+    board published before it kept each one has the first training's alone)."""
+    return list(row.provenance.get("trainings") or [row.provenance])
+
+
+def machine_name(hardware: dict[str, Any]) -> str:
+    """A machine as a footer names it: "AMD EPYC (2 CPUs, no bf16)"."""
+    parts = [f"{hardware.get('cpu_count', '?')} CPUs"]
+    parts += [str(gpu) for gpu in hardware.get("gpus") or []]
+    parts.append("bf16" if hardware.get("cpu_fast_bf16") else "no bf16")
+    return f"{hardware.get('cpu') or 'unknown CPU'} ({', '.join(parts)})"
+
+
+def machines_sentence(board: Leaderboard) -> str:
+    """Which machines computed the board's runs (a run: one training seed of a row), and how
+    many each."""
+    counts: Counter[str] = Counter()
+    unrecorded = 0
+    for row in board.rows:
+        recorded = [t for t in trainings(row) if t.get("hardware")]
+        counts.update(machine_name(t["hardware"]) for t in recorded)
+        unrecorded += row.seeds - len(recorded)
+    if not counts:
+        return ""
+    named = [f"{name} for {n} run{'s' * (n != 1)}" for name, n in counts.most_common()]
+    text = " Computed on " + (
+        named[0] if len(named) == 1 else f"{', '.join(named[:-1])} and {named[-1]}"
+    )
+    if unrecorded:
+        text += (
+            f"; the machines of {unrecorded} other run{'s' * (unrecorded != 1)} are not recorded"
+        )
+    return text + "."
+
+
 def footer(board: Leaderboard) -> str:
-    """The line under a board: its profile, cells, versions and commits, what its intervals
-    cover and how its rows were ranked."""
-    commits = sorted({r.provenance.get("git_commit") or "unknown" for r in board.rows})
+    """The line under a board: its profile, cells, versions and commits, the machines that
+    computed it, what its intervals cover and how its rows were ranked."""
+    commits = sorted({t.get("git_commit") or "unknown" for r in board.rows for t in trainings(r)})
     versions = sorted({str(r.provenance.get("versions", {}).get("vsbench")) for r in board.rows})
     source = f" Paper figures: {board.paper_source}." if board.paper_source else ""
     if board.most_seeds > 1:
@@ -83,7 +120,8 @@ def footer(board: Leaderboard) -> str:
     return (
         f"Profile `{board.profile}`, {len(board.rows)} cell{'s' * (len(board.rows) != 1)}, "
         f"vsbench {', '.join(versions)}, "
-        f"commit {', '.join(_short(c) for c in commits)}.{source}{seeds}{ranking}"
+        f"commit {', '.join(_short(c) for c in commits)}.{machines_sentence(board)}"
+        f"{source}{seeds}{ranking}"
     )
 
 

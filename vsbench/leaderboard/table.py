@@ -164,7 +164,7 @@ def build(spec: SuiteSpec, profile: str, results: list[CellResult]) -> Leaderboa
                 values={key: seeds.combined(shown, key, spec.name) for key in columns},
                 paper={key: spec.paper.get(cell.id, {}).get(key) for key in columns},
                 error="; ".join(errors) or shown[0].error,
-                provenance=provenance_of(shown[0]),
+                provenance=provenance_of(shown[0], shown),
                 seeds=len(shown),
                 seed_values=(
                     {key: [_value(r, key) for r in shown] for key in columns}
@@ -305,10 +305,29 @@ def _without_home(value: Any, home: str) -> Any:
     return value
 
 
-def provenance_of(result: CellResult) -> dict[str, Any]:
+def provenance_of(result: CellResult, trainings: list[CellResult] = ()) -> dict[str, Any]:
+    """A row's provenance: its first training's, and for a row of several trainings, where and
+    when each one ran (``trainings``: they may come from different machines and commits)."""
     from vsbench.suites.cache import home
 
-    return _without_home(_provenance(result), str(home()))
+    provenance = _provenance(result)
+    if len(trainings) > 1:
+        provenance["trainings"] = [_training(r) for r in trainings]
+    return _without_home(provenance, str(home()))
+
+
+def _training(result: CellResult) -> dict[str, Any]:
+    record = {
+        "seed_index": result.seed_index,
+        "cache_key": result.cache_key,
+        "git_commit": result.git_commit,
+        "hardware": result.hardware,
+        "wall_time_s": result.wall_time_s,
+        "finished_at": result.finished_at,
+    }
+    if "precision" in result.provenance:
+        record["precision"] = result.provenance["precision"]
+    return record
 
 
 def _provenance(result: CellResult) -> dict[str, Any]:
