@@ -12,6 +12,7 @@ import copy
 import csv
 import math
 import re
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -53,9 +54,21 @@ K, ALPHA, SUPPORT, META_STEPS, TASKS_PER_STEP = 2, 0.1, 10, 400, 2
 
 
 @pytest.fixture(scope="module")
-def sine_learners() -> dict[str, MAML]:
+def sine_learners() -> Iterator[dict[str, MAML]]:
     """A MAML-trained MLP and one trained jointly on the same points with the same budget
     (meta steps = optimizer steps, same Adam), both wrapped for adaptation."""
+    # On one thread: a 20-unit MLP's operations are too small to share, and a second thread
+    # only waits for the first (on 2 cores with another process busy, 400 steps took 26 s on
+    # two threads and 3 s on one).
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield train_sine_learners()
+    finally:
+        torch.set_num_threads(threads)
+
+
+def train_sine_learners() -> dict[str, MAML]:
     torch.manual_seed(0)
     tasks = [MetaTask(f"sine{i}", mse) for i in range(TASKS_PER_STEP)]
     meta = MAML(tiny_mlp(), tasks, alpha=ALPHA, steps=K)
