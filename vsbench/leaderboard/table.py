@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -305,7 +306,7 @@ def _without_home(value: Any, home: str) -> Any:
     return value
 
 
-def provenance_of(result: CellResult, trainings: list[CellResult] = ()) -> dict[str, Any]:
+def provenance_of(result: CellResult, trainings: Sequence[CellResult] = ()) -> dict[str, Any]:
     """A row's provenance: its first training's, and for a row of several trainings, where and
     when each one ran (``trainings``: they may come from different machines and commits)."""
     from vsbench.suites.cache import home
