@@ -101,6 +101,17 @@ def test_gc_is_a_dry_run_without_yes_then_removes_what_is_stale(home, capsys) ->
     assert len([r for r in rows(out) if r[0] == "cell"]) == 2
 
 
+def test_a_suite_no_plugin_registers_stays_current_with_its_results_elsewhere(home, capsys) -> None:
+    # As after ``vsbench suite run FILE --results DIR``: the home holds none of its results.
+    shutil.rmtree(home / "results")
+    code, out, _ = cache("list", capsys=capsys)
+    assert code == 0
+    assert sorted(r[1] for r in rows(out) if r[0] == "cell") == ["current", "current"]
+    code, out, _ = cache("gc", "--yes", capsys=capsys)
+    assert out.splitlines() == ["removed 0 entries, 0 B freed"]
+    assert len([p for p in (home / "cells").iterdir() if (p / "result.json").is_file()]) == 2
+
+
 def test_gc_refuses_while_a_run_uses_the_cache(home, capsys) -> None:
     make_stale_cell(home)
     with open(home / ".in-use.lock", "a") as handle:  # as a running suite holds it

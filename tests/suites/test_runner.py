@@ -220,6 +220,7 @@ def test_a_results_folder_carried_to_another_cache_resumes_the_run(env, tmp_path
     assert [r.model_dump(mode="json") for r in again.results] == stored
     cells = [entry for entry in cache_store.entries() if entry.kind == "cell"]
     assert sorted(entry.key for entry in cells) == sorted(r.cache_key for r in first.results)
+    assert [entry.state for entry in cells] == ["current", "current"]
     # Its run folder stayed behind, and verify does not count that against it.
     assert not (cells[1].path / "run").exists() and not (cells[0].path / "run").exists()
     assert [cache_store.verify(entry) for entry in cells] == [[], []]

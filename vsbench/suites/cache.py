@@ -16,6 +16,7 @@ __all__ = [
     "exclusive",
     "home",
     "in_use",
+    "spec_file",
 ]
 
 # Beside a cell's result that a run took from a results folder, which carries no run folder
@@ -26,6 +27,12 @@ ADOPTED_FILE = "adopted.json"
 def cells_dir() -> Path:
     """The folder that holds one suite cell (checkpoints, result) per content key."""
     return home() / "cells"
+
+
+def spec_file(suite: str, profile: str) -> Path:
+    """Where a run keeps the spec it ran, wherever it wrote its results (``--results``): what
+    ``vsbench cache`` reads a suite from that no plugin registers."""
+    return home() / "suites" / suite / f"{profile}.json"
 
 
 def ensure_writable(folder: Path, what: str) -> Path:

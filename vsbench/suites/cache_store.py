@@ -158,6 +158,7 @@ class _SuiteLookup:
     identities: dict[tuple[str, str, int], dict[str, Any] | str] = field(default_factory=dict)
 
     def spec(self, suite: str, profile: str) -> Any:
+        from vsbench.suites.cache import spec_file
         from vsbench.suites.runner import find_suite, suite_files
         from vsbench.suites.spec import SuiteSpec, load_spec
 
@@ -166,7 +167,10 @@ class _SuiteLookup:
             if suite in suite_files():
                 spec = load_spec(find_suite(suite))
             else:
-                saved = _read_json(home() / "results" / suite / profile / "suite.json")
+                # Where runs keep it, or (a cache filled before they did) the default results.
+                saved = _read_json(spec_file(suite, profile)) or _read_json(
+                    home() / "results" / suite / profile / "suite.json"
+                )
                 if saved is not None:
                     spec = SuiteSpec.model_validate(saved)
             self.specs[(suite, profile)] = spec
