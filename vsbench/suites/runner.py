@@ -359,8 +359,9 @@ def run_suite(
     folder = cache.ensure_writable(results_folder(root, spec.name, profile.name), "results")
     # The whole spec, skipped cells included: what ``leaderboard`` renders, and what
     # ``vsbench cache`` reads the suite from where no plugin registers it.
-    write_json_atomic(folder / "suite.json", full_spec.model_dump(mode="json"))
-    write_json_atomic(cache.spec_file(spec.name, profile.name), full_spec.model_dump(mode="json"))
+    resolved = full_spec.model_dump(mode="json")
+    write_json_atomic(folder / "suite.json", resolved)
+    write_json_atomic(cache.spec_file(spec.name, profile.name), resolved)
 
     jobs_at_once = jobs if executor_name == "local" else 1
     display = display or Display(spec.name, profile.name, len(work.runs), jobs=jobs_at_once)
